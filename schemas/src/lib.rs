@@ -1,0 +1,39 @@
+//! Every table of a cofls dataset (and the replay file of a bundle) as a typed row plus its
+//! Arrow schema: one source of truth. Each table's batch carries `cofls.schema_version` and
+//! `cofls.table` in its Arrow metadata; raster tables also carry their [`RasterGeometry`].
+
+pub mod columns;
+pub mod family;
+pub mod geometry;
+pub mod parquet_io;
+pub mod tables;
+
+pub use family::{Family, Side};
+pub use geometry::RasterGeometry;
+pub use tables::*;
+
+/// Version of the dataset layout. Bump when any table's columns or meaning change.
+pub const SCHEMA_VERSION: u32 = 1;
+/// Name of the dataset format.
+pub const FORMAT_NAME: &str = "cofls-dataset";
+
+/// The pinned `created_by` of every Parquet file: the compiler and format, not the library.
+pub fn created_by() -> String {
+    format!("cofls {FORMAT_NAME}/{SCHEMA_VERSION}")
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SchemaError {
+    #[error("table {table} has no column {column:?}")]
+    MissingColumn { table: String, column: String },
+    #[error("column {column:?} of table {table} has type {found}, not the documented one")]
+    WrongType { table: String, column: String, found: String },
+    #[error("column {column:?} has rows of {got} values, expected {expected}")]
+    Shape { column: String, expected: usize, got: usize },
+    #[error("invalid value: {0}")]
+    Invalid(String),
+    #[error("arrow: {0}")]
+    Arrow(String),
+    #[error("parquet: {0}")]
+    Parquet(String),
+}

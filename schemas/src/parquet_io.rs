@@ -1,0 +1,83 @@
+//! Deterministic Parquet encoding of record batches: zstd, a fixed row-group size, statistics on,
+//! `created_by` pinned to the format (never the library version), no timestamps. The same batch
+//! and options give the same bytes on every run and machine.
+
+use std::collections::HashMap;
+
+use arrow_array::RecordBatch;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::arrow::ArrowWriter;
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::metadata::KeyValue;
+use parquet::file::properties::{EnabledStatistics, WriterProperties, WriterVersion};
+
+use crate::SchemaError;
+
+/// Physical write options. These never change the data a reader sees, only the file bytes, and
+/// are kept out of stage keys.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WriteOptions {
+    pub row_group_rows: usize,
+    pub zstd_level: i32,
+}
+
+impl Default for WriteOptions {
+    fn default() -> Self {
+        Self { row_group_rows: 512, zstd_level: 3 }
+    }
+}
+
+/// Encodes one batch as a complete Parquet file in memory. The batch's schema metadata is also
+/// written as Parquet key-value metadata (with the zstd level, which readers cannot recover).
+pub fn encode_parquet(batch: &RecordBatch, created_by: &str, opts: WriteOptions) -> Result<Vec<u8>, SchemaError> {
+    let level = ZstdLevel::try_new(opts.zstd_level).map_err(|e| SchemaError::Parquet(e.to_string()))?;
+    let mut kv: Vec<(String, String)> = batch.schema().metadata().iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+    kv.push(("cofls.zstd_level".to_string(), opts.zstd_level.to_string()));
+    kv.sort();
+    let props = WriterProperties::builder()
+        .set_writer_version(WriterVersion::PARQUET_1_0)
+        .set_compression(Compression::ZSTD(level))
+        .set_max_row_group_row_count(Some(opts.row_group_rows.max(1)))
+        .set_statistics_enabled(EnabledStatistics::Page)
+        .set_created_by(created_by.to_string())
+        .set_key_value_metadata(Some(kv.into_iter().map(|(k, v)| KeyValue::new(k, v)).collect()))
+        .build();
+    let mut writer =
+        ArrowWriter::try_new(Vec::new(), batch.schema(), Some(props)).map_err(|e| SchemaError::Parquet(e.to_string()))?;
+    writer.write(batch).map_err(|e| SchemaError::Parquet(e.to_string()))?;
+    writer.into_inner().map_err(|e| SchemaError::Parquet(e.to_string()))
+}
+
+/// Decodes a whole Parquet file into one batch (files are shard-sized by design).
+pub fn decode_parquet(bytes: Vec<u8>) -> Result<RecordBatch, SchemaError> {
+    let builder = ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::from(bytes))
+        .map_err(|e| SchemaError::Parquet(e.to_string()))?;
+    let schema = builder.schema().clone();
+    let reader = builder.with_batch_size(1 << 16).build().map_err(|e| SchemaError::Parquet(e.to_string()))?;
+    let batches: Vec<RecordBatch> = reader.collect::<Result<_, _>>().map_err(|e| SchemaError::Parquet(e.to_string()))?;
+    arrow_select_concat(&schema, &batches)
+}
+
+fn arrow_select_concat(schema: &arrow_schema::SchemaRef, batches: &[RecordBatch]) -> Result<RecordBatch, SchemaError> {
+    match batches {
+        [] => Ok(RecordBatch::new_empty(schema.clone())),
+        [one] => Ok(one.clone()),
+        many => {
+            let cols = (0..schema.fields().len())
+                .map(|i| {
+                    let parts: Vec<&dyn arrow_array::Array> = many.iter().map(|b| b.column(i).as_ref()).collect();
+                    arrow_select::concat::concat(&parts).map_err(|e| SchemaError::Arrow(e.to_string()))
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            RecordBatch::try_new(schema.clone(), cols).map_err(|e| SchemaError::Arrow(e.to_string()))
+        }
+    }
+}
+
+/// Key-value metadata of a Parquet file's footer, sorted by key.
+pub fn read_kv_metadata(bytes: Vec<u8>) -> Result<HashMap<String, String>, SchemaError> {
+    let builder = ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::from(bytes))
+        .map_err(|e| SchemaError::Parquet(e.to_string()))?;
+    let kv = builder.metadata().file_metadata().key_value_metadata().cloned().unwrap_or_default();
+    Ok(kv.into_iter().filter_map(|k| k.value.map(|v| (k.key, v))).collect())
+}

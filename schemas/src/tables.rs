@@ -1,0 +1,792 @@
+//! Row types and Arrow conversions of every table. Column names here are the documented,
+//! stable names of the dataset (see ARCHITECTURE.md and the README).
+
+use std::collections::HashMap;
+
+use arrow_array::{Array, RecordBatch};
+use half::f16;
+
+use crate::columns::{opt, opt_str, row_array, ColReader, Cols};
+use crate::geometry::{RasterGeometry, RASTER_METADATA_KEY};
+use crate::{SchemaError, SCHEMA_VERSION};
+
+/// What a conversion needs beyond the rows: raster geometry for per-cell tables, the stored
+/// field precision, the trajectory length.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TableContext {
+    pub geometry: RasterGeometry,
+    pub field_dtype: FieldDtype,
+    pub trajectory_points: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FieldDtype {
+    F16,
+    F32,
+}
+
+impl FieldDtype {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::F16 => "f16",
+            Self::F32 => "f32",
+        }
+    }
+}
+
+/// A table: its name, and conversion of its rows to and from one Arrow batch.
+pub trait Table: Sized {
+    const NAME: &'static str;
+    /// Whether the batch metadata carries the raster geometry.
+    const RASTER: bool = false;
+    fn to_batch(rows: &[Self], ctx: &TableContext) -> Result<RecordBatch, SchemaError>;
+    fn from_batch(batch: &RecordBatch, ctx: &TableContext) -> Result<Vec<Self>, SchemaError>;
+}
+
+fn metadata<T: Table>(ctx: &TableContext, extra: &[(&str, String)]) -> HashMap<String, String> {
+    let mut m = HashMap::new();
+    m.insert("cofls.schema_version".to_string(), SCHEMA_VERSION.to_string());
+    m.insert("cofls.table".to_string(), T::NAME.to_string());
+    if T::RASTER {
+        m.insert(RASTER_METADATA_KEY.to_string(), ctx.geometry.to_metadata_json());
+    }
+    for (k, v) in extra {
+        m.insert((*k).to_string(), v.clone());
+    }
+    m
+}
+
+/// Checks that a batch read back is of this table and of this schema version.
+fn check_batch<T: Table>(batch: &RecordBatch, ctx: &TableContext) -> Result<(), SchemaError> {
+    let md = batch.schema_ref().metadata();
+    let version = md.get("cofls.schema_version").map(String::as_str);
+    if version != Some(&SCHEMA_VERSION.to_string()) {
+        return Err(SchemaError::Invalid(format!("table {} has schema version {version:?}, this build reads {SCHEMA_VERSION}", T::NAME)));
+    }
+    if T::RASTER && md.get(RASTER_METADATA_KEY) != Some(&ctx.geometry.to_metadata_json()) {
+        return Err(SchemaError::Invalid(format!("table {} was written with another raster geometry", T::NAME)));
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// episodes
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeRow {
+    pub episode_id: String,
+    pub split: String,
+    pub scene: String,
+    pub trajectory_id: String,
+    pub instruction_text: String,
+    pub instruction_id: Option<String>,
+    pub language: Option<String>,
+    pub num_frames: u32,
+    pub num_frames_rejected: u32,
+    pub sub_texts: Vec<String>,
+    pub sub_goals: Vec<[f32; 3]>,
+    pub start_position: [f32; 3],
+    pub start_yaw_rad: f32,
+    pub goal_position: [f32; 3],
+    pub geodesic_distance_m: Option<f32>,
+    pub reference_path: Vec<[f32; 3]>,
+    pub reference_path_length_m: f32,
+    /// Largest gap between a blind 0.25 m step and the logged location (sliding), metres.
+    pub max_slide_m: f32,
+}
+
+impl Table for EpisodeRow {
+    const NAME: &'static str = "episodes";
+
+    fn to_batch(rows: &[Self], ctx: &TableContext) -> Result<RecordBatch, SchemaError> {
+        let mut c = Cols::default();
+        c.str("episode_id", rows.iter().map(|r| r.episode_id.as_str()));
+        c.str("split", rows.iter().map(|r| r.split.as_str()));
+        c.str("scene", rows.iter().map(|r| r.scene.as_str()));
+        c.str("trajectory_id", rows.iter().map(|r| r.trajectory_id.as_str()));
+        c.str("instruction_text", rows.iter().map(|r| r.instruction_text.as_str()));
+        c.opt_str("instruction_id", rows.iter().map(|r| r.instruction_id.as_deref()));
+        c.opt_str("language", rows.iter().map(|r| r.language.as_deref()));
+        c.u32("num_frames", rows.iter().map(|r| r.num_frames));
+        c.u32("num_frames_rejected", rows.iter().map(|r| r.num_frames_rejected));
+        c.list_str("sub_texts", rows.iter().map(|r| r.sub_texts.as_slice()));
+        c.list_points("sub_goals", rows.iter().map(|r| r.sub_goals.as_slice()));
+        c.fixed_f32("start_position", 3, rows.iter().map(|r| r.start_position.as_slice()))?;
+        c.f32("start_yaw_rad", rows.iter().map(|r| r.start_yaw_rad));
+        c.fixed_f32("goal_position", 3, rows.iter().map(|r| r.goal_position.as_slice()))?;
+        c.opt_f32("geodesic_distance_m", rows.iter().map(|r| r.geodesic_distance_m));
+        c.list_points("reference_path", rows.iter().map(|r| r.reference_path.as_slice()));
+        c.f32("reference_path_length_m", rows.iter().map(|r| r.reference_path_length_m));
+        c.f32("max_slide_m", rows.iter().map(|r| r.max_slide_m));
+        c.finish(metadata::<Self>(ctx, &[]))
+    }
+
+    fn from_batch(batch: &RecordBatch, ctx: &TableContext) -> Result<Vec<Self>, SchemaError> {
+        check_batch::<Self>(batch, ctx)?;
+        let r = ColReader::new(batch, Self::NAME);
+        let (id, split, scene, traj, text) =
+            (r.str("episode_id")?, r.str("split")?, r.str("scene")?, r.str("trajectory_id")?, r.str("instruction_text")?);
+        let (iid, lang) = (r.str("instruction_id")?, r.str("language")?);
+        let (nf, nfr) = (r.u32("num_frames")?, r.u32("num_frames_rejected")?);
+        let sub_texts = r.list_str("sub_texts")?;
+        let sub_goals = r.list_points::<3>("sub_goals")?;
+        let start = r.fixed_f32("start_position", 3)?;
+        let yaw = r.f32("start_yaw_rad")?;
+        let goal = r.fixed_f32("goal_position", 3)?;
+        let geo = r.f32("geodesic_distance_m")?;
+        let refp = r.list_points::<3>("reference_path")?;
+        let (plen, slide) = (r.f32("reference_path_length_m")?, r.f32("max_slide_m")?);
+        Ok((0..batch.num_rows())
+            .zip(sub_texts.into_iter().zip(sub_goals).zip(refp))
+            .map(|(i, ((sub_texts, sub_goals), reference_path))| EpisodeRow {
+                episode_id: id.value(i).to_string(),
+                split: split.value(i).to_string(),
+                scene: scene.value(i).to_string(),
+                trajectory_id: traj.value(i).to_string(),
+                instruction_text: text.value(i).to_string(),
+                instruction_id: opt_str(iid, i),
+                language: opt_str(lang, i),
+                num_frames: nf.value(i),
+                num_frames_rejected: nfr.value(i),
+                sub_texts,
+                sub_goals,
+                start_position: row_array(start, i),
+                start_yaw_rad: yaw.value(i),
+                goal_position: row_array(goal, i),
+                geodesic_distance_m: opt(geo, i),
+                reference_path,
+                reference_path_length_m: plen.value(i),
+                max_slide_m: slide.value(i),
+            })
+            .collect())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// frames
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameRow {
+    pub episode_id: String,
+    pub frame_idx: u32,
+    pub split: String,
+    pub scene: String,
+    /// Agent foot position in the Habitat world frame.
+    pub position: [f32; 3],
+    /// Agent rotation quaternion (x, y, z, w).
+    pub rotation: [f32; 4],
+    pub yaw_rad: f32,
+    /// The official action taken after this frame (0 STOP, 1 FORWARD, 2 LEFT, 3 RIGHT).
+    pub action: u8,
+    pub sub_idx: u16,
+    pub sub_count: u16,
+    pub sub_text: String,
+    pub sub_is_last: bool,
+    /// The reference-path point at the end of the active sub-instruction's chunk (world).
+    pub subgoal: [f32; 3],
+    /// The remaining sub-path in the world frame: the agent's projection on the reference path,
+    /// then the reference points up to the chunk's end.
+    pub subpath: Vec<[f32; 3]>,
+    /// Arc length of the agent's (monotone) projection along the reference path.
+    pub progress_m: f32,
+    /// Distance from the agent to that projection.
+    pub path_offset_m: f32,
+    pub rgb_png: Vec<u8>,
+    pub depth_png: Vec<u8>,
+    pub semantic_png: Vec<u8>,
+}
+
+impl Table for FrameRow {
+    const NAME: &'static str = "frames";
+
+    fn to_batch(rows: &[Self], ctx: &TableContext) -> Result<RecordBatch, SchemaError> {
+        let mut c = Cols::default();
+        c.str("episode_id", rows.iter().map(|r| r.episode_id.as_str()));
+        c.u32("frame_idx", rows.iter().map(|r| r.frame_idx));
+        c.str("split", rows.iter().map(|r| r.split.as_str()));
+        c.str("scene", rows.iter().map(|r| r.scene.as_str()));
+        c.fixed_f32("position", 3, rows.iter().map(|r| r.position.as_slice()))?;
+        c.fixed_f32("rotation", 4, rows.iter().map(|r| r.rotation.as_slice()))?;
+        c.f32("yaw_rad", rows.iter().map(|r| r.yaw_rad));
+        c.u8("action", rows.iter().map(|r| r.action));
+        c.u16("sub_idx", rows.iter().map(|r| r.sub_idx));
+        c.u16("sub_count", rows.iter().map(|r| r.sub_count));
+        c.str("sub_text", rows.iter().map(|r| r.sub_text.as_str()));
+        c.bool("sub_is_last", rows.iter().map(|r| r.sub_is_last));
+        c.fixed_f32("subgoal", 3, rows.iter().map(|r| r.subgoal.as_slice()))?;
+        c.list_points("subpath", rows.iter().map(|r| r.subpath.as_slice()));
+        c.f32("progress_m", rows.iter().map(|r| r.progress_m));
+        c.f32("path_offset_m", rows.iter().map(|r| r.path_offset_m));
+        c.binary("rgb_png", rows.iter().map(|r| r.rgb_png.as_slice()));
+        c.binary("depth_png", rows.iter().map(|r| r.depth_png.as_slice()));
+        c.binary("semantic_png", rows.iter().map(|r| r.semantic_png.as_slice()));
+        c.finish(metadata::<Self>(ctx, &[("cofls.depth_units", "millimetres, 0 = invalid".to_string())]))
+    }
+
+    fn from_batch(batch: &RecordBatch, ctx: &TableContext) -> Result<Vec<Self>, SchemaError> {
+        check_batch::<Self>(batch, ctx)?;
+        let r = ColReader::new(batch, Self::NAME);
+        let (id, fi, split, scene) = (r.str("episode_id")?, r.u32("frame_idx")?, r.str("split")?, r.str("scene")?);
+        let (pos, rot, yaw, act) = (r.fixed_f32("position", 3)?, r.fixed_f32("rotation", 4)?, r.f32("yaw_rad")?, r.u8("action")?);
+        let (si, sc, st, sl) = (r.u16("sub_idx")?, r.u16("sub_count")?, r.str("sub_text")?, r.bool("sub_is_last")?);
+        let sg = r.fixed_f32("subgoal", 3)?;
+        let sp = r.list_points::<3>("subpath")?;
+        let (prog, off) = (r.f32("progress_m")?, r.f32("path_offset_m")?);
+        let (rgb, depth, sem) = (r.binary("rgb_png")?, r.binary("depth_png")?, r.binary("semantic_png")?);
+        Ok(sp
+            .into_iter()
+            .enumerate()
+            .map(|(i, subpath)| FrameRow {
+                episode_id: id.value(i).to_string(),
+                frame_idx: fi.value(i),
+                split: split.value(i).to_string(),
+                scene: scene.value(i).to_string(),
+                position: row_array(pos, i),
+                rotation: row_array(rot, i),
+                yaw_rad: yaw.value(i),
+                action: act.value(i),
+                sub_idx: si.value(i),
+                sub_count: sc.value(i),
+                sub_text: st.value(i).to_string(),
+                sub_is_last: sl.value(i),
+                subgoal: row_array(sg, i),
+                subpath,
+                progress_m: prog.value(i),
+                path_offset_m: off.value(i),
+                rgb_png: rgb.value(i).to_vec(),
+                depth_png: depth.value(i).to_vec(),
+                semantic_png: sem.value(i).to_vec(),
+            })
+            .collect())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// rejects
+
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct RejectRow {
+    pub stage: String,
+    pub split: String,
+    pub episode_id: Option<String>,
+    pub frame_idx: Option<u32>,
+    pub candidate: Option<u16>,
+    pub reason: String,
+    pub message: String,
+    pub file: Option<String>,
+}
+
+impl Table for RejectRow {
+    const NAME: &'static str = "rejects";
+
+    fn to_batch(rows: &[Self], ctx: &TableContext) -> Result<RecordBatch, SchemaError> {
+        let mut c = Cols::default();
+        c.str("stage", rows.iter().map(|r| r.stage.as_str()));
+        c.str("split", rows.iter().map(|r| r.split.as_str()));
+        c.opt_str("episode_id", rows.iter().map(|r| r.episode_id.as_deref()));
+        c.opt_u32("frame_idx", rows.iter().map(|r| r.frame_idx));
+        c.opt_u16("candidate", rows.iter().map(|r| r.candidate));
+        c.str("reason", rows.iter().map(|r| r.reason.as_str()));
+        c.str("message", rows.iter().map(|r| r.message.as_str()));
+        c.opt_str("file", rows.iter().map(|r| r.file.as_deref()));
+        c.finish(metadata::<Self>(ctx, &[]))
+    }
+
+    fn from_batch(batch: &RecordBatch, ctx: &TableContext) -> Result<Vec<Self>, SchemaError> {
+        check_batch::<Self>(batch, ctx)?;
+        let r = ColReader::new(batch, Self::NAME);
+        let (stage, split, id, fi, cand) = (r.str("stage")?, r.str("split")?, r.str("episode_id")?, r.u32("frame_idx")?, r.u16("candidate")?);
+        let (reason, msg, file) = (r.str("reason")?, r.str("message")?, r.str("file")?);
+        Ok((0..batch.num_rows())
+            .map(|i| RejectRow {
+                stage: stage.value(i).to_string(),
+                split: split.value(i).to_string(),
+                episode_id: opt_str(id, i),
+                frame_idx: opt(fi, i),
+                candidate: opt(cand, i),
+                reason: reason.value(i).to_string(),
+                message: msg.value(i).to_string(),
+                file: opt_str(file, i),
+            })
+            .collect())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// slots (the candidate pool of each frame; candidate 0 is the anchor)
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct SlotRow {
+    pub episode_id: String,
+    pub frame_idx: u32,
+    /// Rank in the frame's pool: 0 is the anchor, then primaries, then backups.
+    pub candidate: u16,
+    pub family: String,
+    pub instruction: String,
+    pub side: Option<String>,
+    pub object_id: Option<u32>,
+    pub object_category: Option<String>,
+    pub region_id: Option<u32>,
+    pub region_category: Option<String>,
+    /// The display name the instruction uses for its object or region.
+    pub target_name: Option<String>,
+    pub goal_world: [f32; 3],
+    /// Goal in the ego frame (x_fwd, y_lft), metres.
+    pub goal_ego: [f32; 2],
+    /// Whether a goal within the stop-snap radius collapses to the agent cell.
+    pub stop_snap: bool,
+    pub is_backup: bool,
+    /// Anchor only: the remaining sub-path in the ego frame; empty for alternatives.
+    pub subpath_ego: Vec<[f32; 2]>,
+}
+
+impl Table for SlotRow {
+    const NAME: &'static str = "slots";
+
+    fn to_batch(rows: &[Self], ctx: &TableContext) -> Result<RecordBatch, SchemaError> {
+        let mut c = Cols::default();
+        c.str("episode_id", rows.iter().map(|r| r.episode_id.as_str()));
+        c.u32("frame_idx", rows.iter().map(|r| r.frame_idx));
+        c.u16("candidate", rows.iter().map(|r| r.candidate));
+        c.str("family", rows.iter().map(|r| r.family.as_str()));
+        c.str("instruction", rows.iter().map(|r| r.instruction.as_str()));
+        c.opt_str("side", rows.iter().map(|r| r.side.as_deref()));
+        c.opt_u32("object_id", rows.iter().map(|r| r.object_id));
+        c.opt_str("object_category", rows.iter().map(|r| r.object_category.as_deref()));
+        c.opt_u32("region_id", rows.iter().map(|r| r.region_id));
+        c.opt_str("region_category", rows.iter().map(|r| r.region_category.as_deref()));
+        c.opt_str("target_name", rows.iter().map(|r| r.target_name.as_deref()));
+        c.fixed_f32("goal_world", 3, rows.iter().map(|r| r.goal_world.as_slice()))?;
+        c.fixed_f32("goal_ego", 2, rows.iter().map(|r| r.goal_ego.as_slice()))?;
+        c.bool("stop_snap", rows.iter().map(|r| r.stop_snap));
+        c.bool("is_backup", rows.iter().map(|r| r.is_backup));
+        c.list_points("subpath_ego", rows.iter().map(|r| r.subpath_ego.as_slice()));
+        c.finish(metadata::<Self>(ctx, &[]))
+    }
+
+    fn from_batch(batch: &RecordBatch, ctx: &TableContext) -> Result<Vec<Self>, SchemaError> {
+        check_batch::<Self>(batch, ctx)?;
+        let r = ColReader::new(batch, Self::NAME);
+        let (id, fi, cand, fam, text) = (r.str("episode_id")?, r.u32("frame_idx")?, r.u16("candidate")?, r.str("family")?, r.str("instruction")?);
+        let (side, oid, ocat, rid, rcat, name) = (
+            r.str("side")?,
+            r.u32("object_id")?,
+            r.str("object_category")?,
+            r.u32("region_id")?,
+            r.str("region_category")?,
+            r.str("target_name")?,
+        );
+        let (gw, ge, ss, bk) = (r.fixed_f32("goal_world", 3)?, r.fixed_f32("goal_ego", 2)?, r.bool("stop_snap")?, r.bool("is_backup")?);
+        let sp = r.list_points::<2>("subpath_ego")?;
+        Ok(sp
+            .into_iter()
+            .enumerate()
+            .map(|(i, subpath_ego)| SlotRow {
+                episode_id: id.value(i).to_string(),
+                frame_idx: fi.value(i),
+                candidate: cand.value(i),
+                family: fam.value(i).to_string(),
+                instruction: text.value(i).to_string(),
+                side: opt_str(side, i),
+                object_id: opt(oid, i),
+                object_category: opt_str(ocat, i),
+                region_id: opt(rid, i),
+                region_category: opt_str(rcat, i),
+                target_name: opt_str(name, i),
+                goal_world: row_array(gw, i),
+                goal_ego: row_array(ge, i),
+                stop_snap: ss.value(i),
+                is_backup: bk.value(i),
+                subpath_ego,
+            })
+            .collect())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// bev
+
+/// Bits of the `mask` column of `bev`.
+pub mod mask_bits {
+    pub const FREE: u8 = 1;
+    pub const VIS: u8 = 2;
+    pub const EFF: u8 = 4;
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct BevRow {
+    pub episode_id: String,
+    pub frame_idx: u32,
+    pub agent_row: u16,
+    pub agent_col: u16,
+    pub n_free: u32,
+    pub n_vis: u32,
+    pub n_eff: u32,
+    /// Per cell: bit 0 M_free, bit 1 M_vis, bit 2 M_eff.
+    pub mask: Vec<u8>,
+    /// Metres from each cell to the nearest cell outside M_eff (0 outside M_eff).
+    pub d_free: Vec<f32>,
+    /// Metres from each cell to the nearest M_eff cell (0 inside M_eff).
+    pub d_obs: Vec<f32>,
+}
+
+impl Table for BevRow {
+    const NAME: &'static str = "bev";
+    const RASTER: bool = true;
+
+    fn to_batch(rows: &[Self], ctx: &TableContext) -> Result<RecordBatch, SchemaError> {
+        let n = ctx.geometry.cells();
+        let mut c = Cols::default();
+        c.str("episode_id", rows.iter().map(|r| r.episode_id.as_str()));
+        c.u32("frame_idx", rows.iter().map(|r| r.frame_idx));
+        c.u16("agent_row", rows.iter().map(|r| r.agent_row));
+        c.u16("agent_col", rows.iter().map(|r| r.agent_col));
+        c.u32("n_free", rows.iter().map(|r| r.n_free));
+        c.u32("n_vis", rows.iter().map(|r| r.n_vis));
+        c.u32("n_eff", rows.iter().map(|r| r.n_eff));
+        c.fixed_u8("mask", n, rows.iter().map(|r| r.mask.as_slice()))?;
+        c.fixed_f32("d_free", n, rows.iter().map(|r| r.d_free.as_slice()))?;
+        c.fixed_f32("d_obs", n, rows.iter().map(|r| r.d_obs.as_slice()))?;
+        c.finish(metadata::<Self>(ctx, &[("cofls.mask_bits", "1 = M_free, 2 = M_vis, 4 = M_eff".to_string())]))
+    }
+
+    fn from_batch(batch: &RecordBatch, ctx: &TableContext) -> Result<Vec<Self>, SchemaError> {
+        check_batch::<Self>(batch, ctx)?;
+        let n = ctx.geometry.cells();
+        let r = ColReader::new(batch, Self::NAME);
+        let (id, fi, ar, ac) = (r.str("episode_id")?, r.u32("frame_idx")?, r.u16("agent_row")?, r.u16("agent_col")?);
+        let (nf, nv, ne) = (r.u32("n_free")?, r.u32("n_vis")?, r.u32("n_eff")?);
+        let (mask, df, dob) = (r.fixed_u8("mask", n)?, r.fixed_f32("d_free", n)?, r.fixed_f32("d_obs", n)?);
+        Ok((0..batch.num_rows())
+            .map(|i| BevRow {
+                episode_id: id.value(i).to_string(),
+                frame_idx: fi.value(i),
+                agent_row: ar.value(i),
+                agent_col: ac.value(i),
+                n_free: nf.value(i),
+                n_vis: nv.value(i),
+                n_eff: ne.value(i),
+                mask: mask[i * n..(i + 1) * n].to_vec(),
+                d_free: df[i * n..(i + 1) * n].to_vec(),
+                d_obs: dob[i * n..(i + 1) * n].to_vec(),
+            })
+            .collect())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// geodesic
+
+/// Predecessor codes of the `pred` column: the step (d_row, d_col) from a cell to its
+/// predecessor (the next cell toward the goal). 255 = none (the goal, or unreachable).
+pub const PRED_STEPS: [(i8, i8); 8] = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)];
+pub const PRED_NONE: u8 = 255;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeodesicRow {
+    pub episode_id: String,
+    pub frame_idx: u32,
+    pub slot: u8,
+    pub candidate: u16,
+    pub family: String,
+    pub agent_row: u16,
+    pub agent_col: u16,
+    pub goal_row: u16,
+    pub goal_col: u16,
+    pub stop_snapped: bool,
+    pub reachable_cells: u32,
+    /// Cost-weighted distance-to-go and metric distance-to-go at the agent cell.
+    pub agent_d_w: f32,
+    pub agent_d_m: f32,
+    pub w_g: f32,
+    pub w_obs: f32,
+    pub b_obs: f32,
+    /// Cost-weighted distance-to-go D_w; +inf where the goal is unreachable.
+    pub d_w: Vec<f32>,
+    /// Metric predecessor-path length D_m; +inf where unreachable.
+    pub d_m: Vec<f32>,
+    /// Predecessor code per cell (see [`PRED_STEPS`]).
+    pub pred: Vec<u8>,
+}
+
+impl Table for GeodesicRow {
+    const NAME: &'static str = "geodesic";
+    const RASTER: bool = true;
+
+    fn to_batch(rows: &[Self], ctx: &TableContext) -> Result<RecordBatch, SchemaError> {
+        let n = ctx.geometry.cells();
+        let mut c = Cols::default();
+        c.str("episode_id", rows.iter().map(|r| r.episode_id.as_str()));
+        c.u32("frame_idx", rows.iter().map(|r| r.frame_idx));
+        c.u8("slot", rows.iter().map(|r| r.slot));
+        c.u16("candidate", rows.iter().map(|r| r.candidate));
+        c.str("family", rows.iter().map(|r| r.family.as_str()));
+        c.u16("agent_row", rows.iter().map(|r| r.agent_row));
+        c.u16("agent_col", rows.iter().map(|r| r.agent_col));
+        c.u16("goal_row", rows.iter().map(|r| r.goal_row));
+        c.u16("goal_col", rows.iter().map(|r| r.goal_col));
+        c.bool("stop_snapped", rows.iter().map(|r| r.stop_snapped));
+        c.u32("reachable_cells", rows.iter().map(|r| r.reachable_cells));
+        c.f32("agent_d_w", rows.iter().map(|r| r.agent_d_w));
+        c.f32("agent_d_m", rows.iter().map(|r| r.agent_d_m));
+        c.f32("w_g", rows.iter().map(|r| r.w_g));
+        c.f32("w_obs", rows.iter().map(|r| r.w_obs));
+        c.f32("b_obs", rows.iter().map(|r| r.b_obs));
+        c.fixed_f32("d_w", n, rows.iter().map(|r| r.d_w.as_slice()))?;
+        c.fixed_f32("d_m", n, rows.iter().map(|r| r.d_m.as_slice()))?;
+        c.fixed_u8("pred", n, rows.iter().map(|r| r.pred.as_slice()))?;
+        let steps = "codes 0..7 = (d_row, d_col) (1,0) (1,1) (0,1) (-1,1) (-1,0) (-1,-1) (0,-1) (1,-1); 255 = none";
+        c.finish(metadata::<Self>(ctx, &[("cofls.pred_codes", steps.to_string())]))
+    }
+
+    fn from_batch(batch: &RecordBatch, ctx: &TableContext) -> Result<Vec<Self>, SchemaError> {
+        check_batch::<Self>(batch, ctx)?;
+        let n = ctx.geometry.cells();
+        let r = ColReader::new(batch, Self::NAME);
+        let (id, fi, slot, cand, fam) = (r.str("episode_id")?, r.u32("frame_idx")?, r.u8("slot")?, r.u16("candidate")?, r.str("family")?);
+        let (ar, ac, gr, gc) = (r.u16("agent_row")?, r.u16("agent_col")?, r.u16("goal_row")?, r.u16("goal_col")?);
+        let (ss, rc, adw, adm) = (r.bool("stop_snapped")?, r.u32("reachable_cells")?, r.f32("agent_d_w")?, r.f32("agent_d_m")?);
+        let (wg, wo, bo) = (r.f32("w_g")?, r.f32("w_obs")?, r.f32("b_obs")?);
+        let (dw, dm, pred) = (r.fixed_f32("d_w", n)?, r.fixed_f32("d_m", n)?, r.fixed_u8("pred", n)?);
+        Ok((0..batch.num_rows())
+            .map(|i| GeodesicRow {
+                episode_id: id.value(i).to_string(),
+                frame_idx: fi.value(i),
+                slot: slot.value(i),
+                candidate: cand.value(i),
+                family: fam.value(i).to_string(),
+                agent_row: ar.value(i),
+                agent_col: ac.value(i),
+                goal_row: gr.value(i),
+                goal_col: gc.value(i),
+                stop_snapped: ss.value(i),
+                reachable_cells: rc.value(i),
+                agent_d_w: adw.value(i),
+                agent_d_m: adm.value(i),
+                w_g: wg.value(i),
+                w_obs: wo.value(i),
+                b_obs: bo.value(i),
+                d_w: dw[i * n..(i + 1) * n].to_vec(),
+                d_m: dm[i * n..(i + 1) * n].to_vec(),
+                pred: pred[i * n..(i + 1) * n].to_vec(),
+            })
+            .collect())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// fields
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum FieldValues {
+    F16(Vec<f16>),
+    F32(Vec<f32>),
+}
+
+impl FieldValues {
+    pub fn get(&self, i: usize) -> f32 {
+        match self {
+            Self::F16(v) => v[i].to_f32(),
+            Self::F32(v) => v[i],
+        }
+    }
+    pub fn len(&self) -> usize {
+        match self {
+            Self::F16(v) => v.len(),
+            Self::F32(v) => v.len(),
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldRow {
+    pub episode_id: String,
+    pub frame_idx: u32,
+    pub slot: u8,
+    pub candidate: u16,
+    /// V, shape (rows, cols, 2) flattened, components (v_fwd, v_lft), in units of v_norm.
+    pub field: FieldValues,
+}
+
+impl Table for FieldRow {
+    const NAME: &'static str = "fields";
+    const RASTER: bool = true;
+
+    fn to_batch(rows: &[Self], ctx: &TableContext) -> Result<RecordBatch, SchemaError> {
+        let n = 2 * ctx.geometry.cells();
+        let mut c = Cols::default();
+        c.str("episode_id", rows.iter().map(|r| r.episode_id.as_str()));
+        c.u32("frame_idx", rows.iter().map(|r| r.frame_idx));
+        c.u8("slot", rows.iter().map(|r| r.slot));
+        c.u16("candidate", rows.iter().map(|r| r.candidate));
+        let wrong = || SchemaError::Invalid(format!("a field row is not {}", ctx.field_dtype.as_str()));
+        match ctx.field_dtype {
+            FieldDtype::F16 => {
+                let vals: Vec<&[f16]> = rows
+                    .iter()
+                    .map(|r| match &r.field {
+                        FieldValues::F16(v) => Ok(v.as_slice()),
+                        FieldValues::F32(_) => Err(wrong()),
+                    })
+                    .collect::<Result<_, _>>()?;
+                c.fixed_f16("field", n, vals.into_iter())?;
+            }
+            FieldDtype::F32 => {
+                let vals: Vec<&[f32]> = rows
+                    .iter()
+                    .map(|r| match &r.field {
+                        FieldValues::F32(v) => Ok(v.as_slice()),
+                        FieldValues::F16(_) => Err(wrong()),
+                    })
+                    .collect::<Result<_, _>>()?;
+                c.fixed_f32("field", n, vals.into_iter())?;
+            }
+        }
+        c.finish(metadata::<Self>(ctx, &[("cofls.field_dtype", ctx.field_dtype.as_str().to_string())]))
+    }
+
+    fn from_batch(batch: &RecordBatch, ctx: &TableContext) -> Result<Vec<Self>, SchemaError> {
+        check_batch::<Self>(batch, ctx)?;
+        let n = 2 * ctx.geometry.cells();
+        let r = ColReader::new(batch, Self::NAME);
+        let (id, fi, slot, cand) = (r.str("episode_id")?, r.u32("frame_idx")?, r.u8("slot")?, r.u16("candidate")?);
+        let field_of = |i: usize| -> Result<FieldValues, SchemaError> {
+            Ok(match ctx.field_dtype {
+                FieldDtype::F16 => FieldValues::F16(r.fixed_f16("field", n)?[i * n..(i + 1) * n].to_vec()),
+                FieldDtype::F32 => FieldValues::F32(r.fixed_f32("field", n)?[i * n..(i + 1) * n].to_vec()),
+            })
+        };
+        (0..batch.num_rows())
+            .map(|i| {
+                Ok(FieldRow {
+                    episode_id: id.value(i).to_string(),
+                    frame_idx: fi.value(i),
+                    slot: slot.value(i),
+                    candidate: cand.value(i),
+                    field: field_of(i)?,
+                })
+            })
+            .collect()
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// targets
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct TargetRow {
+    pub episode_id: String,
+    pub frame_idx: u32,
+    pub slot: u8,
+    pub candidate: u16,
+    pub family: String,
+    pub instruction: String,
+    /// (x_fwd, y_lft) pairs, `trajectory_points` of them, flattened; starts at (0, 0).
+    pub trajectory: Vec<f32>,
+    /// Length of the raw backtracked path before resampling, metres.
+    pub path_length_m: f32,
+    /// Discrete action (0 STOP, 1 FORWARD, 2 LEFT, 3 RIGHT); null for a degenerate trajectory.
+    pub action: Option<u8>,
+    pub training_eligible: bool,
+    /// Bearing of the lookahead point used for bucketing (alternatives only).
+    pub lookahead_theta_rad: Option<f32>,
+}
+
+impl Table for TargetRow {
+    const NAME: &'static str = "targets";
+
+    fn to_batch(rows: &[Self], ctx: &TableContext) -> Result<RecordBatch, SchemaError> {
+        let n = 2 * ctx.trajectory_points;
+        let mut c = Cols::default();
+        c.str("episode_id", rows.iter().map(|r| r.episode_id.as_str()));
+        c.u32("frame_idx", rows.iter().map(|r| r.frame_idx));
+        c.u8("slot", rows.iter().map(|r| r.slot));
+        c.u16("candidate", rows.iter().map(|r| r.candidate));
+        c.str("family", rows.iter().map(|r| r.family.as_str()));
+        c.str("instruction", rows.iter().map(|r| r.instruction.as_str()));
+        c.fixed_f32("trajectory", n, rows.iter().map(|r| r.trajectory.as_slice()))?;
+        c.f32("path_length_m", rows.iter().map(|r| r.path_length_m));
+        c.opt_u8("action", rows.iter().map(|r| r.action));
+        c.bool("training_eligible", rows.iter().map(|r| r.training_eligible));
+        c.opt_f32("lookahead_theta_rad", rows.iter().map(|r| r.lookahead_theta_rad));
+        let layout = format!("({}, 2) flattened (x_fwd, y_lft) metres", ctx.trajectory_points);
+        c.finish(metadata::<Self>(ctx, &[("cofls.trajectory_layout", layout)]))
+    }
+
+    fn from_batch(batch: &RecordBatch, ctx: &TableContext) -> Result<Vec<Self>, SchemaError> {
+        check_batch::<Self>(batch, ctx)?;
+        let n = 2 * ctx.trajectory_points;
+        let r = ColReader::new(batch, Self::NAME);
+        let (id, fi, slot, cand, fam, text) =
+            (r.str("episode_id")?, r.u32("frame_idx")?, r.u8("slot")?, r.u16("candidate")?, r.str("family")?, r.str("instruction")?);
+        let (traj, len, act, el, th) =
+            (r.fixed_f32("trajectory", n)?, r.f32("path_length_m")?, r.u8("action")?, r.bool("training_eligible")?, r.f32("lookahead_theta_rad")?);
+        Ok((0..batch.num_rows())
+            .map(|i| TargetRow {
+                episode_id: id.value(i).to_string(),
+                frame_idx: fi.value(i),
+                slot: slot.value(i),
+                candidate: cand.value(i),
+                family: fam.value(i).to_string(),
+                instruction: text.value(i).to_string(),
+                trajectory: traj[i * n..(i + 1) * n].to_vec(),
+                path_length_m: len.value(i),
+                action: opt(act, i),
+                training_eligible: el.value(i),
+                lookahead_theta_rad: opt(th, i),
+            })
+            .collect())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// replay files of a bundle (input, not a dataset table)
+
+/// One row of `replay/<split>/<episode_id>.parquet`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayRow {
+    pub frame_idx: u32,
+    pub position: [f32; 3],
+    pub rotation: [f32; 4],
+    pub action: u8,
+    pub rgb: Vec<u8>,
+    pub depth: Vec<u8>,
+    pub semantic: Vec<u8>,
+}
+
+pub const REPLAY_COLUMNS: [&str; 7] = ["frame_idx", "position", "rotation", "action", "rgb", "depth", "semantic"];
+
+pub fn replay_to_batch(rows: &[ReplayRow]) -> Result<RecordBatch, SchemaError> {
+    let mut c = Cols::default();
+    c.u32("frame_idx", rows.iter().map(|r| r.frame_idx));
+    c.fixed_f32("position", 3, rows.iter().map(|r| r.position.as_slice()))?;
+    c.fixed_f32("rotation", 4, rows.iter().map(|r| r.rotation.as_slice()))?;
+    c.u8("action", rows.iter().map(|r| r.action));
+    c.binary("rgb", rows.iter().map(|r| r.rgb.as_slice()));
+    c.binary("depth", rows.iter().map(|r| r.depth.as_slice()));
+    c.binary("semantic", rows.iter().map(|r| r.semantic.as_slice()));
+    c.finish(HashMap::from([("cofls.replay_version".to_string(), "1".to_string())]))
+}
+
+pub fn replay_from_batch(batch: &RecordBatch) -> Result<Vec<ReplayRow>, SchemaError> {
+    let r = ColReader::new(batch, "replay");
+    let (fi, pos, rot, act) = (r.u32("frame_idx")?, r.fixed_f32("position", 3)?, r.fixed_f32("rotation", 4)?, r.u8("action")?);
+    let (rgb, depth, sem) = (r.binary("rgb")?, r.binary("depth")?, r.binary("semantic")?);
+    if [fi.null_count(), act.null_count(), rgb.null_count(), depth.null_count(), sem.null_count()].iter().any(|&n| n > 0) {
+        return Err(SchemaError::Invalid("replay file has null values".into()));
+    }
+    Ok((0..batch.num_rows())
+        .map(|i| ReplayRow {
+            frame_idx: fi.value(i),
+            position: row_array(pos, i),
+            rotation: row_array(rot, i),
+            action: act.value(i),
+            rgb: rgb.value(i).to_vec(),
+            depth: depth.value(i).to_vec(),
+            semantic: sem.value(i).to_vec(),
+        })
+        .collect())
+}
