@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use cofls_manifests::{hash_json, Digest};
 use serde_json::Value;
 
 use crate::error::{BundleError, ReasonCode};
@@ -31,6 +32,8 @@ pub struct AnnotatedInstruction {
 /// One annotated path: FG-R2R keys by `path_id`, Landmark-RxR by `instruction_id`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AnnotatedPath {
+    /// Canonical hash of the raw JSON entry (an input fingerprint).
+    pub entry_hash: Digest,
     pub path_len: usize,
     pub instructions: Vec<AnnotatedInstruction>,
 }
@@ -75,7 +78,7 @@ fn parse_fgr2r_path(entry: &Value) -> Result<AnnotatedPath, String> {
         .enumerate()
         .map(|(i, text)| AnnotatedInstruction { text, subs: fgr2r_subs(tokens.get(i), chunks.get(i), path_len) })
         .collect();
-    Ok(AnnotatedPath { path_len, instructions })
+    Ok(AnnotatedPath { entry_hash: hash_json("fgr2r-path", entry), path_len, instructions })
 }
 
 fn fgr2r_subs(tokens: Option<&Vec<Vec<String>>>, chunks: Option<&Vec<[i64; 2]>>, path_len: usize) -> Result<Vec<SubInstruction>, String> {
@@ -135,7 +138,7 @@ fn parse_landmark_entry(entry: &Value) -> Result<AnnotatedPath, String> {
         .map_err(|_| "\"sub_instructions\" is not a list of strings")?;
     let text = entry.get("instruction").and_then(Value::as_str).unwrap_or_default().to_string();
     let subs = landmark_subs(&vps, &sub_paths, &sub_texts);
-    Ok(AnnotatedPath { path_len: vps.len(), instructions: vec![AnnotatedInstruction { text, subs }] })
+    Ok(AnnotatedPath { entry_hash: hash_json("landmark-rxr", entry), path_len: vps.len(), instructions: vec![AnnotatedInstruction { text, subs }] })
 }
 
 /// Locates each sub-path as a contiguous run of the path, searching forward from the previous

@@ -1,1 +1,200 @@
-fn main() {}
+//! `cofls`: the command line. A thin layer: parse arguments, call the pipeline library, print.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use cofls_pipeline::build::{build, BuildOptions};
+use cofls_pipeline::config::load_config;
+use cofls_pipeline::default_bundle::ensure_default_bundle;
+use cofls_pipeline::plan::parse_shard_spec;
+use cofls_pipeline::store::OutputLayout;
+use cofls_pipeline::{manifest, status, verify};
+
+#[derive(Parser)]
+#[command(name = "cofls", version, about = "Compile VLN-CE replay bundles into CoFL-S supervision datasets (sharded Parquet).")]
+struct Cli {
+    /// Only warnings and errors on stderr.
+    #[arg(long, short, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(clap::Args, Clone)]
+struct BuildArgs {
+    /// Replay bundle to compile (default: the embedded synthetic bundle).
+    #[arg(long)]
+    bundle: Option<PathBuf>,
+    /// Output directory.
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+    /// TOML configuration (see `cofls config`).
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Write a synthetic replay bundle.
+    Synth {
+        #[arg(long)]
+        out: PathBuf,
+        /// Number of procedural scenes.
+        #[arg(long)]
+        scenes: Option<usize>,
+        /// Total number of episodes.
+        #[arg(long)]
+        episodes: Option<usize>,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Carve scenes around the real episodes in this directory (VLN-CE episode and GT files and
+        /// FG-R2R files) instead of generating floor plans.
+        #[arg(long)]
+        episodes_from: Option<PathBuf>,
+        /// Split of the real files to use with --episodes-from.
+        #[arg(long, default_value = "val_unseen")]
+        split: String,
+        /// At most this many served episodes (with --episodes-from).
+        #[arg(long)]
+        limit: Option<usize>,
+    },
+    /// Compile a bundle into the dataset (reusing every up-to-date shard).
+    Build {
+        #[command(flatten)]
+        args: BuildArgs,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Build only part I of N of the shards (for clusters; combine with `cofls merge`).
+        #[arg(long)]
+        shard: Option<String>,
+    },
+    /// Print the complete resolved configuration (defaults, or FILE's values).
+    Config {
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Explain, per stage and shard, what a build would recompute and why.
+    Status {
+        #[command(flatten)]
+        args: BuildArgs,
+    },
+    /// Re-hash every dataset file against the manifest.
+    Verify {
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Combine the part manifests of `build --shard I/N` runs into one manifest.
+    Merge {
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+}
+
+fn init_logging(quiet: bool) {
+    let level = if quiet { tracing::Level::WARN } else { tracing::Level::INFO };
+    tracing_subscriber::fmt().with_writer(std::io::stderr).with_max_level(level).with_target(false).without_time().init();
+}
+
+fn bundle_or_default(args: &BuildArgs) -> Result<PathBuf> {
+    match &args.bundle {
+        Some(b) => Ok(b.clone()),
+        None => Ok(ensure_default_bundle(&OutputLayout::new(&args.out))?),
+    }
+}
+
+fn run(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Synth { out, scenes, episodes, seed, episodes_from, split, limit } => {
+            let report = match episodes_from {
+                Some(dir) => {
+                    let opts = cofls_synth::FromEpisodesOptions { episodes_dir: dir, split, limit, seed: seed.unwrap_or(0) };
+                    cofls_synth::write_bundle_from_episodes(&out, &opts)
+                }
+                None => {
+                    let mut opts = cofls_synth::SynthOptions::default();
+                    opts.scenes = scenes.unwrap_or(opts.scenes);
+                    opts.episodes = episodes.unwrap_or(opts.episodes);
+                    opts.seed = seed.unwrap_or(opts.seed);
+                    cofls_synth::write_synthetic_bundle(&out, &opts)
+                }
+            }
+            .with_context(|| format!("cofls synth into {}", out.display()))?;
+            println!(
+                "wrote {} episodes, {} frames, {} scenes to {}",
+                report.episodes_written,
+                report.frames_written,
+                report.scenes_written,
+                out.display()
+            );
+            for (id, why) in &report.unserved {
+                println!("not served: episode {id}: {why}");
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Build { args, threads, shard } => {
+            let config = load_config(args.config.as_deref())?;
+            let part = shard.as_deref().map(parse_shard_spec).transpose().map_err(anyhow::Error::msg)?;
+            let bundle = bundle_or_default(&args)?;
+            let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let started = std::time::Instant::now();
+            let report = build(BuildOptions { bundle: bundle.clone(), out: args.out.clone(), config, threads, part, progress: std::io::stderr().is_terminal() })
+                .with_context(|| format!("cofls build of {}", bundle.display()))?;
+            for line in report.summary_lines() {
+                println!("{line}");
+            }
+            let counts = &report.counts;
+            let get = |k: &str| counts.get(k).and_then(|v| v.as_u64()).unwrap_or(0);
+            println!(
+                "{} episodes, {} frames, {} slots, {} rejects in {:.2} s -> {}",
+                get("episodes"),
+                get("frames"),
+                get("slots"),
+                counts.get("rejects").and_then(|r| r.as_object()).map_or(0, |m| m.values().filter_map(|v| v.as_u64()).sum::<u64>()),
+                started.elapsed().as_secs_f64(),
+                if report.manifest_written { args.out.join("manifest.json").display().to_string() } else { format!("{} (part manifest)", args.out.join("parts").display()) }
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Config { config } => {
+            print!("{}", load_config(config.as_deref())?.to_toml());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Status { args } => {
+            let config = load_config(args.config.as_deref())?;
+            let bundle = bundle_or_default(&args)?;
+            let st = status::status(&bundle, &OutputLayout::new(&args.out), config)?;
+            for line in st.lines() {
+                println!("{line}");
+            }
+            Ok(if st.all_fresh() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+        }
+        Command::Verify { out } => {
+            let v = verify::verify(&OutputLayout::new(&out))?;
+            for line in v.lines() {
+                println!("{line}");
+            }
+            Ok(if v.ok() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+        }
+        Command::Merge { out } => {
+            let m = manifest::merge(&OutputLayout::new(&out))?;
+            println!("merged {} shards into {}", m.shards.len(), out.join("manifest.json").display());
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.quiet);
+    match run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

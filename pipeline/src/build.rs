@@ -1,0 +1,333 @@
+//! The DAG runner: decides per (stage, shard) whether the recorded output can be reused (same
+//! key, file intact) or must be recomputed, runs the shards in parallel, writes every file
+//! atomically with a journal entry after it, and writes the manifest last.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use cofls_manifests::{config_hash, key_change, stage_key, Cause, Digest, KeyParts, Manifest, OutputFile, StageShardEntry};
+use cofls_schemas::parquet_io::encode_parquet;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::config::ResolvedConfig;
+use crate::error::PipelineError;
+use crate::inputs::BundleIndex;
+use crate::manifest::{assemble_manifest, load_previous_entries, write_manifest, PartManifest};
+use crate::plan::{in_part, plan_shards, Shard};
+use crate::progress::Progress;
+use crate::registry::{StageDef, StageOutput, STAGES};
+use crate::store::{remove_stale_tmp, write_atomic, OutputLayout, StatCache};
+use crate::work::{RunContext, ShardWork};
+
+pub struct BuildOptions {
+    pub bundle: PathBuf,
+    pub out: PathBuf,
+    pub config: ResolvedConfig,
+    pub threads: usize,
+    /// `Some((i, n))` builds only part i of n (round-robin over shards) and writes a part manifest.
+    pub part: Option<(u32, u32)>,
+    pub progress: bool,
+}
+
+/// What happened to one (stage, shard).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Decision {
+    pub stage: String,
+    pub shard: u32,
+    /// `None` when reused.
+    pub cause: Option<String>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StageTally {
+    pub recomputed: u32,
+    pub reused: u32,
+    pub causes: BTreeMap<String, u32>,
+}
+
+/// The record of a build (not part of the dataset): per stage, what was recomputed and why.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct BuildReport {
+    pub stages: BTreeMap<String, StageTally>,
+    pub decisions: Vec<Decision>,
+    pub shards: u32,
+    pub counts: serde_json::Value,
+    pub manifest_written: bool,
+    pub part: Option<(u32, u32)>,
+}
+
+impl BuildReport {
+    /// One line per stage, in DAG order.
+    pub fn summary_lines(&self) -> Vec<String> {
+        STAGES
+            .iter()
+            .filter_map(|s| self.stages.get(s.name).map(|t| (s.name, t)))
+            .map(|(name, t)| {
+                let causes: Vec<String> = t.causes.iter().map(|(c, n)| format!("{c} {n}")).collect();
+                let why = if causes.is_empty() { String::new() } else { format!(" ({})", causes.join(", ")) };
+                format!("{name:<9} recomputed {:>4}  reused {:>4}{why}", t.recomputed, t.reused)
+            })
+            .collect()
+    }
+}
+
+/// The per-stage config hashes of a config.
+pub fn config_hashes(config: &ResolvedConfig) -> BTreeMap<&'static str, Digest> {
+    STAGES.iter().map(|s| (s.name, config_hash(s.name, &(s.config)(config.get())))).collect()
+}
+
+/// Prepares a run: the bundle index, the shard plan and the context.
+pub fn prepare(bundle: &Path, out: &OutputLayout, config: ResolvedConfig, cache_name: &str) -> Result<(RunContext, Vec<Shard>), PipelineError> {
+    let cache = StatCache::load(out.private_dir().join(cache_name));
+    let index = BundleIndex::open(bundle, &cache)?;
+    let shards = plan_shards(&index, config.get().pipeline.episodes_per_shard);
+    let run = RunContext::new(index, config, out.clone(), cache)?;
+    Ok((run, shards))
+}
+
+fn lock_name(part: Option<(u32, u32)>) -> String {
+    match part {
+        None => "build.lock".to_string(),
+        Some((i, n)) => format!("build-part-{i}-of-{n}.lock"),
+    }
+}
+
+/// Holds an exclusive lock on the output directory (or on one part of it) for the build.
+fn acquire_lock(out: &OutputLayout, part: Option<(u32, u32)>) -> Result<std::fs::File, PipelineError> {
+    let dir = out.private_dir();
+    std::fs::create_dir_all(&dir).map_err(|e| PipelineError::io_err(e, "cannot create", &dir))?;
+    let path = dir.join(lock_name(part));
+    let f = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&path).map_err(|e| PipelineError::io_err(e, "cannot open lock", &path))?;
+    f.try_lock().map_err(|_| PipelineError::io("another cofls build is running on this output directory", &path))?;
+    Ok(f)
+}
+
+pub fn build(opts: BuildOptions) -> Result<BuildReport, PipelineError> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.threads.max(1)).build().map_err(|e| PipelineError::Build(e.to_string()))?;
+    pool.install(|| build_in_pool(&opts))
+}
+
+fn build_in_pool(opts: &BuildOptions) -> Result<BuildReport, PipelineError> {
+    let out = OutputLayout::new(&opts.out);
+    let _lock = acquire_lock(&out, opts.part)?;
+    let cache_name = match opts.part {
+        None => "stat-cache.json".to_string(),
+        Some((i, n)) => format!("stat-cache-part-{i}-of-{n}.json"),
+    };
+    let (run, shards) = prepare(&opts.bundle, &out, opts.config.clone(), &cache_name)?;
+    let previous = load_previous_entries(&out);
+    let selected: Vec<&Shard> = shards.iter().filter(|s| in_part(s.index, opts.part)).collect();
+    let own = |p: &Path| opts.part.is_none() || owned_by_part(p, opts.part);
+    remove_stale_tmp(&out.root, &own);
+    let hashes = config_hashes(&run.config);
+    let progress = Progress::new(opts.progress, (selected.len() * STAGES.len()) as u64);
+    let results: Vec<Result<Vec<(Arc<StageShardEntry>, Decision)>, PipelineError>> =
+        selected.par_iter().map(|shard| process_shard(&run, shard, &previous, &hashes, &progress)).collect();
+    progress.finish();
+    let mut done: Vec<(Arc<StageShardEntry>, Decision)> = Vec::new();
+    for r in results {
+        done.extend(r?);
+    }
+    run.stat_cache.save();
+    let mut report = tally(&done, selected.len() as u32, opts.part);
+    let entries: BTreeMap<(String, u32), Arc<StageShardEntry>> =
+        done.iter().map(|(e, d)| ((d.stage.clone(), e.shard), e.clone())).collect();
+    let manifest = assemble_manifest(&run, &shards, &entries, &hashes)?;
+    report.counts = manifest.counts.clone();
+    match opts.part {
+        Some((i, n)) => {
+            let part = PartManifest { part: i, parts: n, manifest };
+            part.write(&out)?;
+        }
+        None => {
+            check_reject_fraction(&run, &manifest)?;
+            write_manifest(&out, &manifest)?;
+            report.manifest_written = true;
+            finish_full_build(&out, &manifest);
+        }
+    }
+    write_report(&out, &report);
+    Ok(report)
+}
+
+/// Whether a (temporary) file under data/ belongs to a shard of this part.
+fn owned_by_part(p: &Path, part: Option<(u32, u32)>) -> bool {
+    let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let shard = name.strip_prefix("part-").and_then(|r| r.get(..5)).and_then(|d| d.parse::<u32>().ok());
+    shard.is_some_and(|s| in_part(s, part))
+}
+
+fn tally(done: &[(Arc<StageShardEntry>, Decision)], shards: u32, part: Option<(u32, u32)>) -> BuildReport {
+    let mut report = BuildReport { shards, part, ..Default::default() };
+    for (_, d) in done {
+        let t = report.stages.entry(d.stage.clone()).or_default();
+        match &d.cause {
+            None => t.reused += 1,
+            Some(c) => {
+                t.recomputed += 1;
+                *t.causes.entry(c.clone()).or_default() += 1;
+            }
+        }
+    }
+    report.decisions = done.iter().map(|(_, d)| d.clone()).collect();
+    report.decisions.sort_by(|a, b| (a.shard, &a.stage).cmp(&(b.shard, &b.stage)));
+    report
+}
+
+fn write_report(out: &OutputLayout, report: &BuildReport) {
+    if let Ok(bytes) = serde_json::to_vec_pretty(report) {
+        let _ = write_atomic(&out.build_record(), &bytes);
+    }
+}
+
+fn check_reject_fraction(run: &RunContext, manifest: &Manifest) -> Result<(), PipelineError> {
+    let max = run.config.get().pipeline.max_reject_fraction;
+    if max >= 1.0 {
+        return Ok(());
+    }
+    let get = |k: &str| manifest.counts.get(k).and_then(|v| v.as_u64()).unwrap_or(0);
+    let (input, rejected) = (get("input_episodes"), get("episodes_rejected"));
+    let unreadable = run.index.file_rejects.len();
+    let fraction = rejected as f64 / input.max(1) as f64;
+    if fraction > max || unreadable > 0 {
+        return Err(PipelineError::Build(format!(
+            "{rejected} of {input} episodes rejected ({:.1}%) and {unreadable} unreadable input files; pipeline.max_reject_fraction is {max} (see the rejects table)",
+            100.0 * fraction
+        )));
+    }
+    Ok(())
+}
+
+/// After the manifest is in place: the journal is no longer needed, and files no manifest names
+/// (e.g. shards of a larger earlier build) are removed.
+fn finish_full_build(out: &OutputLayout, manifest: &Manifest) {
+    let _ = std::fs::remove_dir_all(out.private_dir().join("journal"));
+    let listed: std::collections::BTreeSet<PathBuf> = manifest.files().iter().map(|f| out.abs(&f.file)).collect();
+    for f in list_files(&out.data_dir()) {
+        if !listed.contains(&f) {
+            let _ = std::fs::remove_file(&f);
+        }
+    }
+}
+
+/// Every regular file under `dir`, sorted.
+pub fn list_files(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let Ok(entries) = std::fs::read_dir(dir) else { return out };
+    for e in entries.flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(list_files(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Whether a recorded entry's files are all present and intact (by size and BLAKE3, via the
+/// stat cache); the cause if not.
+pub fn check_files(run: &RunContext, def: &StageDef, prev: &StageShardEntry) -> Option<Cause> {
+    for table in def.tables {
+        let Some(f) = prev.files.get(*table) else { return Some(Cause::Missing) };
+        let path = run.out.abs(&f.file);
+        match run.stat_cache.hash_file(&path) {
+            Err(_) => return Some(Cause::Missing),
+            Ok((bytes, d)) if bytes != f.bytes || d.to_hex() != f.blake3 => return Some(Cause::Corrupt),
+            Ok(_) => {}
+        }
+    }
+    None
+}
+
+/// Reuse the previous entry, or the cause that forces a recompute.
+pub fn decide<'p>(
+    run: &RunContext,
+    def: &StageDef,
+    prev: Option<&'p StageShardEntry>,
+    parts: &KeyParts<'_>,
+    key: &Digest,
+) -> Result<&'p StageShardEntry, Cause> {
+    let Some(prev) = prev else { return Err(Cause::Missing) };
+    if let Some(c) = key_change(prev, parts, key) {
+        return Err(c);
+    }
+    match check_files(run, def, prev) {
+        Some(c) => Err(c),
+        None => Ok(prev),
+    }
+}
+
+/// The key of (stage, shard) given the keys of its upstream outputs.
+pub fn upstream_keys(def: &StageDef, done: &BTreeMap<&'static str, Arc<StageShardEntry>>) -> Vec<Digest> {
+    def.upstream.iter().map(|u| done.get(u).and_then(|e| Digest::from_hex(&e.key)).unwrap_or_default()).collect()
+}
+
+fn process_shard(
+    run: &RunContext,
+    shard: &Shard,
+    previous: &BTreeMap<(String, u32), StageShardEntry>,
+    hashes: &BTreeMap<&'static str, Digest>,
+    progress: &Progress,
+) -> Result<Vec<(Arc<StageShardEntry>, Decision)>, PipelineError> {
+    let mut work = ShardWork::new(run, shard);
+    let mut out = Vec::new();
+    for def in &STAGES {
+        let ups = upstream_keys(def, &work.entries);
+        let cfg_hash = hashes.get(def.name).copied().unwrap_or_default();
+        let key = stage_key(def.name, def.version, &cfg_hash, &ups, &shard.fingerprint);
+        let parts = KeyParts { version: def.version, config_hash: &cfg_hash, upstream_keys: &ups, input_fingerprint: &shard.fingerprint };
+        let prev = previous.get(&(def.name.to_string(), shard.index));
+        let (entry, cause) = match decide(run, def, prev, &parts, &key) {
+            Ok(prev) => (Arc::new(prev.clone()), None),
+            Err(cause) => {
+                let output = (def.run)(&mut work)?;
+                let entry = write_outputs(run, def, shard, &key, &parts, output)?;
+                (Arc::new(entry), Some(cause.as_str().to_string()))
+            }
+        };
+        work.entries.insert(def.name, entry.clone());
+        out.push((entry, Decision { stage: def.name.to_string(), shard: shard.index, cause }));
+        progress.step(def.name, shard.index);
+    }
+    Ok(out)
+}
+
+fn write_outputs(
+    run: &RunContext,
+    def: &StageDef,
+    shard: &Shard,
+    key: &Digest,
+    parts: &KeyParts<'_>,
+    output: StageOutput,
+) -> Result<StageShardEntry, PipelineError> {
+    let mut files = BTreeMap::new();
+    let created_by = cofls_schemas::created_by();
+    for t in output.tables {
+        let bytes = encode_parquet(&t.batch, &created_by, run.write)
+            .map_err(|e| PipelineError::Table { table: t.table.clone(), shard: shard.index, message: e.to_string() })?;
+        let rel = OutputLayout::data_rel(&t.table, shard.index);
+        let path = run.out.abs(&rel);
+        write_atomic(&path, &bytes)?;
+        let digest = Digest::of_bytes(&bytes);
+        run.stat_cache.record_written(&path, digest);
+        files.insert(t.table.clone(), OutputFile { file: rel, rows: t.batch.num_rows() as u64, bytes: bytes.len() as u64, blake3: digest.to_hex() });
+    }
+    let entry = StageShardEntry {
+        shard: shard.index,
+        key: key.to_hex(),
+        version: def.version,
+        config_hash: parts.config_hash.to_hex(),
+        input_fingerprint: parts.input_fingerprint.to_hex(),
+        upstream_keys: parts.upstream_keys.iter().map(Digest::to_hex).collect(),
+        files,
+        counts: output.counts,
+    };
+    let journal = run.out.journal_file(def.name, shard.index);
+    let bytes = serde_json::to_vec(&entry).map_err(|e| PipelineError::Build(e.to_string()))?;
+    write_atomic(&journal, &bytes)?;
+    Ok(entry)
+}

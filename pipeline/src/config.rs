@@ -1,0 +1,145 @@
+//! The build configuration: TOML with one table per stage, read raw (unknown keys rejected),
+//! then resolved and validated once. Only the resolved form is ever hashed.
+
+use std::path::Path;
+
+use cofls_stages::bev::BevConfig;
+use cofls_stages::expand::ExpandConfig;
+use cofls_stages::field::FieldConfig;
+use cofls_stages::geodesic::GeodesicConfig;
+use cofls_stages::ingest::IngestConfig;
+use cofls_stages::targets::TargetsConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::error::PipelineError;
+
+/// How the dataset is cut and when a build fails. `episodes_per_shard` shapes the shards (and so
+/// the inputs of every key); `max_reject_fraction` only decides success.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PipelineConfig {
+    pub episodes_per_shard: usize,
+    /// Largest fraction of input episodes that may be rejected before the build fails
+    /// (1.0 = never fail on rejects).
+    pub max_reject_fraction: f64,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        Self { episodes_per_shard: 8, max_reject_fraction: 1.0 }
+    }
+}
+
+/// Physical write options: they change file bytes, never the data, and are not in any key.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OutputConfig {
+    pub row_group_rows: usize,
+    pub zstd_level: i32,
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        Self { row_group_rows: 512, zstd_level: 3 }
+    }
+}
+
+/// The raw file: every table optional, every key optional, unknown keys rejected.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    pub pipeline: PipelineConfig,
+    pub output: OutputConfig,
+    pub ingest: IngestConfig,
+    pub expand: ExpandConfig,
+    pub bev: BevConfig,
+    pub geodesic: GeodesicConfig,
+    pub field: FieldConfig,
+    pub targets: TargetsConfig,
+}
+
+/// A validated configuration. Only this form is hashed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResolvedConfig(Config);
+
+impl ResolvedConfig {
+    pub fn get(&self) -> &Config {
+        &self.0
+    }
+
+    /// The complete resolved config as TOML (what `cofls config` prints).
+    pub fn to_toml(&self) -> String {
+        let header = "# cofls build configuration: every key with its resolved value.\n\
+                      # Copy this file, edit it, and pass it with `cofls build --config FILE`.\n\n";
+        format!("{header}{}", toml::to_string(&self.0).unwrap_or_default())
+    }
+
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(&self.0).unwrap_or(serde_json::Value::Null)
+    }
+}
+
+impl Config {
+    pub fn parse_toml(text: &str) -> Result<Config, String> {
+        toml::from_str(text).map_err(|e| e.to_string())
+    }
+
+    pub fn resolve(self) -> Result<ResolvedConfig, String> {
+        let p = &self.pipeline;
+        if p.episodes_per_shard == 0 {
+            return Err("pipeline.episodes_per_shard must be at least 1".into());
+        }
+        if !(0.0..=1.0).contains(&p.max_reject_fraction) {
+            return Err("pipeline.max_reject_fraction must be in [0, 1]".into());
+        }
+        if self.output.row_group_rows == 0 || !(1..=22).contains(&self.output.zstd_level) {
+            return Err("output.row_group_rows must be >= 1 and output.zstd_level in 1..=22".into());
+        }
+        self.ingest.validate()?;
+        self.expand.validate()?;
+        self.bev.validate()?;
+        self.geodesic.validate()?;
+        self.field.validate()?;
+        self.targets.validate()?;
+        Ok(ResolvedConfig(self))
+    }
+}
+
+/// Reads, parses and resolves a config file; `None` gives the defaults.
+pub fn load_config(path: Option<&Path>) -> Result<ResolvedConfig, PipelineError> {
+    let raw = match path {
+        None => Config::default(),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| PipelineError::config(format!("cannot read ({e})"), p))?;
+            Config::parse_toml(&text).map_err(|m| PipelineError::config(m, p))?
+        }
+    };
+    raw.resolve().map_err(|m| PipelineError::config(m, path.unwrap_or(Path::new("<defaults>"))))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn printed_defaults_parse_back_to_the_same_config() {
+        let resolved = Config::default().resolve().unwrap();
+        let text = resolved.to_toml();
+        for table in ["[pipeline]", "[output]", "[ingest]", "[expand]", "[expand.families]", "[bev]", "[geodesic]", "[field]", "[targets]"] {
+            assert!(text.contains(table), "{table} missing from\n{text}");
+        }
+        assert_eq!(Config::parse_toml(&text).unwrap().resolve().unwrap(), resolved);
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_are_rejected() {
+        let e = Config::parse_toml("[field]\nescape_sped = 2.0\n").unwrap_err();
+        assert!(e.contains("escape_sped"), "{e}");
+        assert!(Config::parse_toml("[fields]\n").is_err());
+        let partial = Config::parse_toml("[field]\nescape_speed = 2.0\n").unwrap();
+        assert_eq!(partial.field.escape_speed, 2.0);
+        assert_eq!(partial.field.v_norm, 5.0);
+        assert!(Config::parse_toml("[bev]\nres_m = 0.0\n").unwrap().resolve().is_err());
+        assert!(Config::parse_toml("[pipeline]\nepisodes_per_shard = 0\n").unwrap().resolve().is_err());
+    }
+}

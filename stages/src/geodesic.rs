@@ -1,0 +1,261 @@
+//! Stage 4, geodesic: goal grounding and cost-weighted distance-to-go per slot (SPEC 5.4).
+//!
+//! Inputs: a frame's `bev` row and its candidate pool (`slots`, candidate 0 = anchor). Outputs:
+//! one `geodesic` row per retained slot (slot 0 = anchor, slots 1..K-1 = the first alternatives
+//! in rank order whose goals ground) and `rejects` rows for candidates that fail and for frames
+//! whose slots cannot all be filled.
+//!
+//! Per slot: the goal snaps to a cell reachable from the agent over M_eff (anchor: the farthest
+//! sample of the remaining sub-path, every res, before the path first leaves the reachable set,
+//! else the reachable cell nearest the sub-goal; alternatives: the reachable cell nearest their
+//! goal within the snap radius); stop-snap slots whose goal is within the stop-snap radius
+//! (geodesic) take the agent cell instead. Cost C = 1 + lambda * max(0, rho - D_free); exact
+//! 8-connected Dijkstra from the goal gives D_w and the predecessor map; D_m = res * D_pix along
+//! the predecessor tree. The potential is Phi = w_g D_w on reachable M_eff and
+//! w_obs D_obs + b_obs elsewhere with b_obs = max finite w_g D_w + 1 (stored as its three scalars).
+//!
+//! Invariants: every retained slot's agent cell reaches its goal (finite D_w); D_w >= D_m; the
+//! predecessor chain of every reachable cell ends at the goal.
+
+use cofls_bundle::ReasonCode;
+use cofls_kernels::dijkstra::{tree_path_lengths, GridDijkstra, PRED_NONE};
+use cofls_kernels::grid::reachable_from;
+use cofls_schemas::{mask_bits, BevRow, Family, GeodesicRow, RasterGeometry, RejectRow, SlotRow};
+use serde::{Deserialize, Serialize};
+
+pub const NAME: &str = "geodesic";
+pub const VERSION: u32 = 1;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GeodesicConfig {
+    /// Safety radius rho_safe of the cost map.
+    pub rho_safe_m: f64,
+    /// Cost slope lambda_safe inside the safety radius, per metre.
+    pub lambda_safe_per_m: f64,
+    /// Potential weights: Phi = w_g D_w on reachable M_eff, w_obs D_obs + b_obs elsewhere.
+    pub w_g: f64,
+    pub w_obs: f64,
+    /// A stop-snap slot whose goal is this close (geodesic) collapses to the agent cell.
+    pub stop_snap_radius_m: f64,
+    /// An alternative's goal snaps to the nearest reachable cell within this distance.
+    pub alternative_snap_radius_m: f64,
+}
+
+impl Default for GeodesicConfig {
+    fn default() -> Self {
+        Self { rho_safe_m: 0.5, lambda_safe_per_m: 10.0, w_g: 1.0, w_obs: 5.0, stop_snap_radius_m: 1.0, alternative_snap_radius_m: 0.5 }
+    }
+}
+
+impl GeodesicConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        let all = [self.rho_safe_m, self.lambda_safe_per_m, self.w_obs, self.stop_snap_radius_m, self.alternative_snap_radius_m];
+        if all.iter().any(|v| !(v.is_finite() && *v >= 0.0)) || !(self.w_g > 0.0 && self.w_g.is_finite()) {
+            return Err("geodesic: parameters must be finite and >= 0, and w_g > 0".into());
+        }
+        Ok(())
+    }
+}
+
+/// Reusable buffers of one worker.
+#[derive(Default)]
+pub struct GeodesicScratch {
+    eff: Vec<bool>,
+    cost: Vec<f32>,
+    reach: Vec<bool>,
+    settled: Vec<u32>,
+    dijkstra: GridDijkstra,
+}
+
+/// What the stage produced for one frame.
+#[derive(Debug, Default)]
+pub struct FrameGeodesics {
+    pub rows: Vec<GeodesicRow>,
+    pub rejects: Vec<RejectRow>,
+}
+
+/// Grounds and solves the slots of one frame. `candidates` are that frame's `slots` rows in
+/// candidate order; `k_slots` is K (anchor included).
+pub fn geodesic_frame(
+    bev: &BevRow,
+    candidates: &[SlotRow],
+    split: &str,
+    k_slots: usize,
+    g: &RasterGeometry,
+    cfg: &GeodesicConfig,
+    s: &mut GeodesicScratch,
+) -> FrameGeodesics {
+    prepare_frame(bev, g, cfg, s);
+    let mut out = FrameGeodesics::default();
+    let agent = g.idx(bev.agent_row as usize, bev.agent_col as usize);
+    for cand in candidates {
+        if out.rows.len() >= k_slots {
+            break;
+        }
+        let family = Family::parse(&cand.family);
+        let is_anchor = family == Some(Family::Anchor);
+        if is_anchor != out.rows.is_empty() {
+            // Slot 0 must be the anchor; an alternative before it (or a second anchor) is skipped.
+            continue;
+        }
+        let goal = if is_anchor { Ok(anchor_goal(cand, g, &s.reach)) } else { alternative_goal(cand, g, &s.reach, cfg.alternative_snap_radius_m) };
+        match goal {
+            Ok(goal) => out.rows.push(solve_slot(bev, cand, out.rows.len() as u8, goal, agent, g, cfg, s)),
+            Err(message) => out.rejects.push(reject(bev, split, Some(cand.candidate), ReasonCode::CandidateGoalUnreachable, message)),
+        }
+    }
+    if !out.rows.is_empty() && out.rows.len() < k_slots {
+        let message = format!("only {} of {k_slots} slots could be filled from {} candidates", out.rows.len(), candidates.len());
+        out.rejects.push(reject(bev, split, None, ReasonCode::SlotsUnfilled, message));
+    }
+    out
+}
+
+fn reject(bev: &BevRow, split: &str, candidate: Option<u16>, reason: ReasonCode, message: String) -> RejectRow {
+    RejectRow {
+        stage: NAME.to_string(),
+        split: split.to_string(),
+        episode_id: Some(bev.episode_id.clone()),
+        frame_idx: Some(bev.frame_idx),
+        candidate,
+        reason: reason.as_str().to_string(),
+        message,
+        file: None,
+    }
+}
+
+/// M_eff, the safety cost map and the set reachable from the agent cell.
+fn prepare_frame(bev: &BevRow, g: &RasterGeometry, cfg: &GeodesicConfig, s: &mut GeodesicScratch) {
+    let n = g.cells();
+    s.eff.clear();
+    s.eff.extend(bev.mask.iter().map(|m| m & mask_bits::EFF != 0));
+    let (rho, lambda) = (cfg.rho_safe_m as f32, cfg.lambda_safe_per_m as f32);
+    s.cost.clear();
+    s.cost.extend(bev.d_free.iter().map(|&d| 1.0 + lambda * (rho - d).max(0.0)));
+    s.reach.resize(n, false);
+    let agent = g.idx(bev.agent_row as usize, bev.agent_col as usize);
+    reachable_from(&s.eff, g.rows, g.cols, agent, &mut s.reach);
+}
+
+/// The reachable cell nearest an ego point (ties: lowest row, then column), with its distance.
+fn nearest_reachable(p: [f64; 2], g: &RasterGeometry, reach: &[bool]) -> Option<(usize, f64)> {
+    let mut best: Option<(f64, usize)> = None;
+    for (i, _) in reach.iter().enumerate().filter(|(_, &r)| r) {
+        let (x, y) = g.center(i / g.cols, i % g.cols);
+        let d2 = (x - p[0]).powi(2) + (y - p[1]).powi(2);
+        if best.is_none_or(|b| d2 < b.0) {
+            best = Some((d2, i));
+        }
+    }
+    best.map(|(d2, i)| (i, d2.sqrt()))
+}
+
+/// The anchor's goal: walking the remaining sub-path every res, the last sample whose cell is
+/// reachable before the first one that is not; if even the first is not, the reachable cell
+/// nearest the sub-goal.
+pub fn anchor_goal(cand: &SlotRow, g: &RasterGeometry, reach: &[bool]) -> usize {
+    let path: Vec<[f64; 2]> = if cand.subpath_ego.is_empty() {
+        vec![cand.goal_ego.map(f64::from)]
+    } else {
+        cand.subpath_ego.iter().map(|p| p.map(f64::from)).collect()
+    };
+    let in_reach = |p: [f64; 2]| g.cell_of(p[0], p[1]).map(|(r, c)| g.idx(r, c)).filter(|&i| reach[i]);
+    let mut last_inside = None;
+    'walk: for (k, w) in path.windows(2).enumerate() {
+        let (a, b) = (w[0], w[1]);
+        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+        let steps = (len / g.res_m).ceil().max(1.0) as usize;
+        for j in usize::from(k > 0)..=steps {
+            let t = j as f64 / steps as f64;
+            match in_reach([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]) {
+                Some(i) => last_inside = Some(i),
+                None => break 'walk,
+            }
+        }
+    }
+    if path.len() == 1 {
+        last_inside = in_reach(path[0]);
+    }
+    let sub_goal = path[path.len() - 1];
+    last_inside.or_else(|| nearest_reachable(sub_goal, g, reach).map(|(i, _)| i)).unwrap_or_else(|| g.idx(0, g.k))
+}
+
+fn alternative_goal(cand: &SlotRow, g: &RasterGeometry, reach: &[bool], radius_m: f64) -> Result<usize, String> {
+    let goal = cand.goal_ego.map(f64::from);
+    match nearest_reachable(goal, g, reach) {
+        Some((i, d)) if d <= radius_m + 1e-9 => Ok(i),
+        Some((_, d)) => Err(format!(
+            "goal ({:.2}, {:.2}) m is {d:.2} m from the nearest reachable cell (limit {radius_m} m)",
+            goal[0], goal[1]
+        )),
+        None => Err("no reachable cell".into()),
+    }
+}
+
+struct Solved {
+    d_w: Vec<f32>,
+    d_m: Vec<f32>,
+    pred: Vec<u8>,
+}
+
+fn dijkstra_from(goal: usize, g: &RasterGeometry, s: &mut GeodesicScratch) -> Solved {
+    let n = g.cells();
+    let mut d_w = vec![f32::INFINITY; n];
+    let mut pred = vec![PRED_NONE; n];
+    // Costs are >= 1 and finite by construction, so the solver cannot fail; a failure would be a
+    // bug, and leaves every cell unreachable rather than panicking.
+    if s.dijkstra.run(&s.eff, &s.cost, g.rows, g.cols, g.res_m as f32, goal, &mut d_w, &mut pred, &mut s.settled).is_err() {
+        d_w.iter_mut().for_each(|d| *d = f32::INFINITY);
+        pred.iter_mut().for_each(|p| *p = PRED_NONE);
+        s.settled.clear();
+    }
+    let mut d_m = vec![f32::INFINITY; n];
+    tree_path_lengths(&pred, &s.settled, g.rows, g.cols, &mut d_m);
+    let res = g.res_m as f32;
+    d_m.iter_mut().for_each(|d| *d *= res);
+    Solved { d_w, d_m, pred }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn solve_slot(
+    bev: &BevRow,
+    cand: &SlotRow,
+    slot: u8,
+    goal: usize,
+    agent: usize,
+    g: &RasterGeometry,
+    cfg: &GeodesicConfig,
+    s: &mut GeodesicScratch,
+) -> GeodesicRow {
+    let mut goal = goal;
+    let mut sol = dijkstra_from(goal, g, s);
+    let stop_snapped = cand.stop_snap && f64::from(sol.d_m[agent]) <= cfg.stop_snap_radius_m;
+    if stop_snapped && goal != agent {
+        goal = agent;
+        sol = dijkstra_from(goal, g, s);
+    }
+    let w_g = cfg.w_g as f32;
+    let max_dw = sol.d_w.iter().copied().filter(|d| d.is_finite()).fold(0f32, f32::max);
+    GeodesicRow {
+        episode_id: bev.episode_id.clone(),
+        frame_idx: bev.frame_idx,
+        slot,
+        candidate: cand.candidate,
+        family: cand.family.clone(),
+        agent_row: bev.agent_row,
+        agent_col: bev.agent_col,
+        goal_row: (goal / g.cols) as u16,
+        goal_col: (goal % g.cols) as u16,
+        stop_snapped,
+        reachable_cells: s.settled.len() as u32,
+        agent_d_w: sol.d_w[agent],
+        agent_d_m: sol.d_m[agent],
+        w_g,
+        w_obs: cfg.w_obs as f32,
+        b_obs: w_g * max_dw + 1.0,
+        d_w: sol.d_w,
+        d_m: sol.d_m,
+        pred: sol.pred,
+    }
+}
