@@ -1,0 +1,214 @@
+//! Stages 4-6 on hand-made BEV rasters whose answers are known: open floor, a wall between agent
+//! and goal, a stop-snapped approach, and turn bucketing.
+
+use cofls_kernels::edt::Edt;
+use cofls_schemas::{mask_bits, BevRow, GeodesicRow, RasterGeometry, SlotRow};
+use cofls_stages::field::{velocity_field, FieldConfig, FieldScratch};
+use cofls_stages::geodesic::{geodesic_frame, GeodesicConfig, GeodesicScratch};
+use cofls_stages::targets::{target_row, TargetsConfig, FORWARD, STOP, TURN_LEFT, TURN_RIGHT};
+
+fn geometry() -> RasterGeometry {
+    RasterGeometry::new(5.0, 0.1, 90f64.to_radians(), 5.0).unwrap()
+}
+
+/// A BEV row whose M_eff is `eff` (everything else marked free and visible too, which the later
+/// stages ignore), with exact EDTs.
+fn bev_from_eff(g: &RasterGeometry, eff: &[bool]) -> BevRow {
+    let n = g.cells();
+    let mut edt = Edt::new();
+    let not_eff: Vec<bool> = eff.iter().map(|e| !e).collect();
+    let (mut d_free, mut d_obs) = (vec![0f32; n], vec![0f32; n]);
+    edt.run(&not_eff, g.rows, g.cols, &mut d_free, None);
+    edt.run(eff, g.rows, g.cols, &mut d_obs, None);
+    let res = g.res_m as f32;
+    BevRow {
+        episode_id: "e".into(),
+        frame_idx: 0,
+        agent_row: 0,
+        agent_col: g.k as u16,
+        n_free: n as u32,
+        n_vis: n as u32,
+        n_eff: eff.iter().filter(|&&e| e).count() as u32,
+        mask: eff.iter().map(|&e| mask_bits::FREE | mask_bits::VIS | if e { mask_bits::EFF } else { 0 }).collect(),
+        d_free: d_free.into_iter().map(|d| d * res).collect(),
+        d_obs: d_obs.into_iter().map(|d| d * res).collect(),
+    }
+}
+
+fn slot(candidate: u16, family: &str, goal: [f32; 2], stop_snap: bool) -> SlotRow {
+    SlotRow {
+        episode_id: "e".into(),
+        frame_idx: 0,
+        candidate,
+        family: family.into(),
+        instruction: format!("{family} instruction"),
+        side: None,
+        object_id: None,
+        object_category: None,
+        region_id: None,
+        region_category: None,
+        target_name: None,
+        goal_world: [0.0; 3],
+        goal_ego: goal,
+        stop_snap,
+        is_backup: false,
+        subpath_ego: if family == "anchor" { vec![[0.0, 0.0], goal] } else { vec![] },
+    }
+}
+
+fn solve(g: &RasterGeometry, eff: &[bool], slots: &[SlotRow]) -> Vec<GeodesicRow> {
+    let bev = bev_from_eff(g, eff);
+    let out = geodesic_frame(&bev, slots, "s", slots.len(), g, &GeodesicConfig::default(), &mut GeodesicScratch::default());
+    assert!(out.rejects.is_empty(), "{:?}", out.rejects);
+    out.rows
+}
+
+fn traj_points(t: &cofls_schemas::TargetRow) -> Vec<[f32; 2]> {
+    t.trajectory.chunks(2).map(|p| [p[0], p[1]]).collect()
+}
+
+#[test]
+fn open_floor_goal_straight_ahead() {
+    let g = geometry();
+    let eff = vec![true; g.cells()];
+    let rows = solve(&g, &eff, &[slot(0, "anchor", [3.0, 0.0], false)]);
+    let geo = &rows[0];
+    assert_eq!((geo.goal_row, geo.goal_col), (30, g.k as u16));
+    // The agent is straight behind the goal: exact metric distance-to-go.
+    assert!((geo.agent_d_m - 3.0).abs() < 1e-4, "{}", geo.agent_d_m);
+    let v = velocity_field(geo, &g, &FieldConfig::default(), &mut FieldScratch::default());
+    let (gx, gy) = g.center(30, g.k);
+    for r in 0..g.rows {
+        for c in 0..g.cols {
+            let i = g.idx(r, c);
+            let (x, y) = g.center(r, c);
+            let (dx, dy) = (gx - x, gy - y);
+            let dist = dx.hypot(dy);
+            let d_m = f64::from(geo.d_m[i]);
+            // 8-connected paths are octile: between the Euclidean distance and 1.0824 times it.
+            assert!(d_m + 1e-4 >= dist && d_m <= 1.0824 * dist + 1e-3, "cell ({r},{c}): d_m {d_m} vs {dist}");
+            assert!(f64::from(geo.d_w[i]) + 1e-4 >= d_m);
+            if dist >= 0.25 {
+                let (vx, vy) = (f64::from(v[2 * i]), f64::from(v[2 * i + 1]));
+                let cos = (vx * dx + vy * dy) / (vx.hypot(vy) * dist);
+                // Directions of an 8-connected distance field are exact up to the 22.5 degree
+                // sectors of its moves.
+                assert!(cos >= 22.6f64.to_radians().cos(), "cell ({r},{c}): direction off by {} deg", cos.acos().to_degrees());
+                // Distance-to-go scaling: |V| = D_m / v_norm.
+                assert!((vx.hypot(vy) - d_m / 5.0).abs() < 1e-4);
+            }
+        }
+    }
+    let t = target_row(geo, "go", 1, &g, &TargetsConfig::default());
+    let pts = traj_points(&t);
+    assert_eq!(pts[0], [0.0, 0.0]);
+    assert_eq!(pts[100], [3.0, 0.0]);
+    assert!((t.path_length_m - 3.0).abs() < 1e-4);
+    assert_eq!(t.action, Some(1), "slot 0 keeps the official action");
+}
+
+/// A wall across the agent's column at x = 2 m, from y = -1.5 m to y = 1.5 m.
+fn walled(g: &RasterGeometry) -> Vec<bool> {
+    (0..g.cells())
+        .map(|i| {
+            let (x, y) = g.center(i / g.cols, i % g.cols);
+            !((1.85..=2.15).contains(&x) && y.abs() <= 1.5)
+        })
+        .collect()
+}
+
+#[test]
+fn wall_between_agent_and_goal() {
+    let g = geometry();
+    let eff = walled(&g);
+    let rows = solve(&g, &eff, &[slot(0, "anchor", [3.5, 0.0], false), slot(1, "enter_region", [3.5, 0.0], false)]);
+    assert_eq!(rows.len(), 2);
+    // The anchor follows its sub-path only until the path first leaves reachable free space: its
+    // goal is the last sample before the wall.
+    assert_eq!((rows[0].goal_row, rows[0].goal_col), (18, g.k as u16));
+    assert!((rows[0].agent_d_m - 1.8).abs() < 1e-5);
+    // The alternative's goal lies behind the wall.
+    for geo in &rows[1..] {
+        assert!(geo.agent_d_m > 3.5 + 0.5, "the path must go around the wall: {}", geo.agent_d_m);
+        let t = target_row(geo, "x", 1, &g, &TargetsConfig::default());
+        let pts = traj_points(&t);
+        assert_eq!(pts[0], [0.0, 0.0]);
+        assert_eq!(pts[100], [3.5, 0.0]);
+        for p in &pts {
+            let (r, c) = g.cell_of(f64::from(p[0]), f64::from(p[1])).unwrap();
+            assert!(eff[g.idx(r, c)], "trajectory point {p:?} lies in an invalid cell");
+        }
+        assert!(f64::from(t.path_length_m) > 3.5);
+    }
+    // Escape vectors inside the wall point to a cell closer to effective free space.
+    let v = velocity_field(&rows[1], &g, &FieldConfig::default(), &mut FieldScratch::default());
+    let bev = bev_from_eff(&g, &eff);
+    let mut checked = 0;
+    for r in 0..g.rows {
+        for c in 0..g.cols {
+            let i = g.idx(r, c);
+            if eff[i] {
+                continue;
+            }
+            let (vx, vy) = (v[2 * i], v[2 * i + 1]);
+            assert!(((vx * vx + vy * vy).sqrt() - 1.0).abs() < 1e-5, "escape speed is s_esc");
+            let ang = vy.atan2(vx);
+            let (dr, dc) = ((ang.cos() * 1.0f32).round() as isize, (ang.sin() * 1.0f32).round() as isize);
+            let (nr, nc) = (r as isize + dr, c as isize + dc);
+            let j = g.idx(nr as usize, nc as usize);
+            assert!(bev.d_obs[j] < bev.d_obs[i], "escape at ({r},{c}) does not approach free space");
+            checked += 1;
+        }
+    }
+    assert!(checked > 50);
+}
+
+#[test]
+fn stop_snapped_approach_is_a_stop_with_zero_field_at_the_agent() {
+    let g = geometry();
+    let eff = vec![true; g.cells()];
+    let rows = solve(&g, &eff, &[slot(0, "anchor", [3.0, 0.0], false), slot(1, "toward_object", [0.8, 0.2], true)]);
+    let geo = &rows[1];
+    assert!(geo.stop_snapped);
+    assert_eq!((geo.goal_row, geo.goal_col), (0, g.k as u16));
+    let v = velocity_field(geo, &g, &FieldConfig::default(), &mut FieldScratch::default());
+    let a = g.idx(0, g.k);
+    assert_eq!((v[2 * a], v[2 * a + 1]), (0.0, 0.0));
+    let t = target_row(geo, "approach the chair", 1, &g, &TargetsConfig::default());
+    assert!(t.trajectory.iter().all(|&x| x == 0.0));
+    assert_eq!(t.action, Some(STOP));
+    assert!(t.training_eligible);
+    // Far away, the same family is not snapped.
+    let far = solve(&g, &eff, &[slot(0, "anchor", [3.0, 0.0], false), slot(1, "toward_object", [2.5, 0.0], true)]);
+    assert!(!far[1].stop_snapped);
+}
+
+#[test]
+fn turns_bucket_to_left_and_right() {
+    let g = geometry();
+    let eff = vec![true; g.cells()];
+    let cases = [([1.0, 2.0], TURN_LEFT), ([1.0, -2.0], TURN_RIGHT), ([3.0, 0.3], FORWARD), ([0.6, 3.0], TURN_LEFT)];
+    for (goal, want) in cases {
+        let rows = solve(&g, &eff, &[slot(0, "anchor", [3.0, 0.0], false), slot(1, "enter_region", goal, false)]);
+        let t = target_row(&rows[1], "x", 0, &g, &TargetsConfig::default());
+        assert_eq!(t.action, Some(want), "goal {goal:?}");
+        assert!(t.training_eligible);
+    }
+}
+
+#[test]
+fn alternatives_ground_in_rank_order_and_failures_are_rejected() {
+    let g = geometry();
+    let eff = walled(&g);
+    // Candidate 1's goal lies in the middle of the wall (0.15 m deep): still within 0.5 m of a
+    // reachable cell; candidate 2's is 1 m outside the raster; candidate 3 grounds.
+    let slots = [slot(0, "anchor", [3.0, 0.0], false), slot(1, "pass_object", [2.0, 0.0], false), slot(2, "enter_region", [1.0, 7.0], false), slot(3, "enter_region", [1.0, 1.0], false)];
+    let bev = bev_from_eff(&g, &eff);
+    let out = geodesic_frame(&bev, &slots, "s", 3, &g, &GeodesicConfig::default(), &mut GeodesicScratch::default());
+    let cands: Vec<u16> = out.rows.iter().map(|r| r.candidate).collect();
+    assert_eq!(cands, vec![0, 1, 3]);
+    assert_eq!(out.rows.iter().map(|r| r.slot).collect::<Vec<_>>(), vec![0, 1, 2]);
+    assert_eq!(out.rejects.len(), 1);
+    assert_eq!(out.rejects[0].candidate, Some(2));
+    assert_eq!(out.rejects[0].reason, "candidate_goal_unreachable");
+}
