@@ -82,7 +82,10 @@ pub const CONNECTOR_NAMES: [&str; 2] = ["hallway", "entryway/foyer/lobby"];
 
 /// The colour of an mpcat40 category as linear-ish RGB in 0..=1 (grey for unknown names).
 pub fn category_rgb(category: &str) -> [f32; 3] {
-    let hex = MPCAT40_COLOURS.iter().find(|(name, _)| *name == category).map_or(0x7f7f7f, |&(_, c)| c);
+    let hex = MPCAT40_COLOURS
+        .iter()
+        .find(|(name, _)| *name == category)
+        .map_or(0x7f7f7f, |&(_, c)| c);
     [(hex >> 16) & 0xff, (hex >> 8) & 0xff, hex & 0xff].map(|c| c as f32 / 255.0)
 }
 
@@ -131,9 +134,19 @@ mod tests {
     fn every_allowed_category_has_a_colour_and_words() {
         for c in ALLOWED_OBJECT_CATEGORIES {
             assert!(MPCAT40_COLOURS.iter().any(|(n, _)| *n == c), "{c}");
-            assert!(!object_words(c).contains('_') && object_words(c) != "object", "{c}");
+            assert!(
+                !object_words(c).contains('_') && object_words(c) != "object",
+                "{c}"
+            );
         }
-        assert_eq!(category_rgb("floor"), [0x70 as f32 / 255.0, 0x80 as f32 / 255.0, 0x90 as f32 / 255.0]);
+        assert_eq!(
+            category_rgb("floor"),
+            [
+                0x70 as f32 / 255.0,
+                0x80 as f32 / 255.0,
+                0x90 as f32 / 255.0
+            ]
+        );
         assert_eq!(region_words("family room/lounge"), "family room");
     }
 }

@@ -41,7 +41,8 @@ struct Inputs {
 
 /// Every file under `dir` (recursively) named exactly `name`, sorted.
 fn find_named(dir: &Path, name: &str, out: &mut Vec<PathBuf>) -> Result<(), SynthError> {
-    let entries = std::fs::read_dir(dir).map_err(|e| SynthError::io("list the episodes directory", dir, e))?;
+    let entries = std::fs::read_dir(dir)
+        .map_err(|e| SynthError::io("list the episodes directory", dir, e))?;
     let mut paths = Vec::new();
     for entry in entries {
         let entry = entry.map_err(|e| SynthError::io("list the episodes directory", dir, e))?;
@@ -63,8 +64,15 @@ fn find_one(dir: &Path, name: String) -> Result<PathBuf, SynthError> {
     find_named(dir, &name, &mut found)?;
     match found.len() {
         1 => Ok(found.remove(0)),
-        0 => Err(SynthError::InputMissing { name, dir: dir.to_path_buf() }),
-        count => Err(SynthError::InputAmbiguous { name, count, dir: dir.to_path_buf() }),
+        0 => Err(SynthError::InputMissing {
+            name,
+            dir: dir.to_path_buf(),
+        }),
+        count => Err(SynthError::InputAmbiguous {
+            name,
+            count,
+            dir: dir.to_path_buf(),
+        }),
     }
 }
 
@@ -88,7 +96,9 @@ struct Served {
 }
 
 fn height_span(points: impl Iterator<Item = f64>) -> f64 {
-    let (lo, hi) = points.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| (lo.min(y), hi.max(y)));
+    let (lo, hi) = points.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| {
+        (lo.min(y), hi.max(y))
+    });
     hi - lo
 }
 
@@ -104,26 +114,46 @@ fn classify(ep: &EpisodeRecord, gt: &GtFile, turn_rad: f64) -> Result<Served, St
         Some(Err(m)) => return Err(format!("ground-truth entry unusable: {m}")),
         Some(Ok(e)) => e,
     };
-    let actions: Vec<u8> = entry.actions.iter().map(|&a| u8::try_from(a).ok().filter(|a| *a <= 3)).collect::<Option<_>>().ok_or("an action is not in 0..=3")?;
+    let actions: Vec<u8> = entry
+        .actions
+        .iter()
+        .map(|&a| u8::try_from(a).ok().filter(|a| *a <= 3))
+        .collect::<Option<_>>()
+        .ok_or("an action is not in 0..=3")?;
     if actions.last() != Some(&STOP) || actions.iter().filter(|&&a| a == STOP).count() != 1 {
         return Err("actions do not end in exactly one STOP".into());
     }
-    let all_finite = entry.locations.iter().flatten().chain(&ep.start_position).chain(ep.reference_path.iter().flatten()).all(|c| c.is_finite());
+    let all_finite = entry
+        .locations
+        .iter()
+        .flatten()
+        .chain(&ep.start_position)
+        .chain(ep.reference_path.iter().flatten())
+        .all(|c| c.is_finite());
     if !all_finite || !ep.start_rotation.iter().all(|c| c.is_finite()) {
         return Err("a position or rotation is not finite".into());
     }
     let first = entry.locations.first().ok_or("no GT locations")?;
-    let off = ((first[0] - ep.start_position[0]).powi(2) + (first[1] - ep.start_position[1]).powi(2) + (first[2] - ep.start_position[2]).powi(2)).sqrt();
+    let off = ((first[0] - ep.start_position[0]).powi(2)
+        + (first[1] - ep.start_position[1]).powi(2)
+        + (first[2] - ep.start_position[2]).powi(2))
+    .sqrt();
     if off > START_TOLERANCE_M {
         return Err(format!("GT locations[0] is {off:.3} m from start_position"));
     }
     let start_yaw = pose::yaw_from_quat(ep.start_rotation);
-    let poses = pose::replay_poses(start_yaw, &actions, &entry.locations, turn_rad).map_err(|e| e.0)?;
+    let poses =
+        pose::replay_poses(start_yaw, &actions, &entry.locations, turn_rad).map_err(|e| e.0)?;
     let span = height_span(entry.locations.iter().map(|p| p[1]));
     if span > MAX_HEIGHT_SPAN_M {
         return Err(format!("GT locations span {span:.2} m in height (stairs or a change of floor); only single-floor episodes are served"));
     }
-    let ref_span = height_span(ep.reference_path.iter().chain(&entry.locations).map(|p| p[1]));
+    let ref_span = height_span(
+        ep.reference_path
+            .iter()
+            .chain(&entry.locations)
+            .map(|p| p[1]),
+    );
     if ref_span > MAX_HEIGHT_SPAN_M {
         return Err(format!("reference path spans {ref_span:.2} m in height (stairs or a change of floor); only single-floor episodes are served"));
     }
@@ -142,11 +172,20 @@ fn copy_input(from: &Path, to: &Path) -> Result<(), SynthError> {
     if let Some(parent) = to.parent() {
         output::create_dir(parent)?;
     }
-    std::fs::copy(from, to).map(|_| ()).map_err(|e| SynthError::io("copy an input file", from, e))
+    std::fs::copy(from, to)
+        .map(|_| ())
+        .map_err(|e| SynthError::io("copy an input file", from, e))
 }
 
 /// Picks the served episodes in file order; fills `unserved` with the rest that were examined.
-fn select(episodes: &[EpisodeRecord], bad: &[(usize, String, String)], gt: &GtFile, limit: usize, turn_rad: f64, unserved: &mut Vec<(String, String)>) -> Vec<Served> {
+fn select(
+    episodes: &[EpisodeRecord],
+    bad: &[(usize, String, String)],
+    gt: &GtFile,
+    limit: usize,
+    turn_rad: f64,
+    unserved: &mut Vec<(String, String)>,
+) -> Vec<Served> {
     let mut served: Vec<Served> = Vec::new();
     let mut floors: BTreeMap<String, f64> = BTreeMap::new();
     let mut good = episodes.iter();
@@ -180,7 +219,11 @@ fn select(episodes: &[EpisodeRecord], bad: &[(usize, String, String)], gt: &GtFi
 /// reference paths, every GT location, and the reference points as room seeds.
 fn carve_input(episodes: &[&Served]) -> CarveInput {
     let xz = |p: &[f64; 3]| [p[0], p[2]];
-    let mut input = CarveInput { polylines: Vec::new(), points: Vec::new(), ref_points: Vec::new() };
+    let mut input = CarveInput {
+        polylines: Vec::new(),
+        points: Vec::new(),
+        ref_points: Vec::new(),
+    };
     for e in episodes {
         let locations: Vec<[f64; 2]> = e.locations.iter().map(xz).collect();
         input.polylines.push(carve::smooth_polyline(&locations, 4));
@@ -193,7 +236,10 @@ fn carve_input(episodes: &[&Served]) -> CarveInput {
 
 pub(crate) fn write(out_dir: &Path, opts: &FromEpisodesOptions) -> Result<SynthReport, SynthError> {
     if opts.split.is_empty() || opts.split.contains(['/', '\\']) || opts.split.starts_with('.') {
-        return Err(SynthError::Options(format!("split {:?} is not a plain file-name part", opts.split)));
+        return Err(SynthError::Options(format!(
+            "split {:?} is not a plain file-name part",
+            opts.split
+        )));
     }
     let inputs = find_inputs(&opts.episodes_dir, &opts.split)?;
     let file = read_episode_file(&inputs.episodes)?;
@@ -203,16 +249,38 @@ pub(crate) fn write(out_dir: &Path, opts: &FromEpisodesOptions) -> Result<SynthR
     let meta = meta_for(Dataset::R2r, 224);
     let turn_rad = meta.actions.turn_deg.to_radians();
 
-    let bad: Vec<(usize, String, String)> = file.bad_entries.iter().map(|b| (b.index, b.episode_id.clone().unwrap_or_else(|| format!("entry #{}", b.index)), b.message.clone())).collect();
+    let bad: Vec<(usize, String, String)> = file
+        .bad_entries
+        .iter()
+        .map(|b| {
+            (
+                b.index,
+                b.episode_id
+                    .clone()
+                    .unwrap_or_else(|| format!("entry #{}", b.index)),
+                b.message.clone(),
+            )
+        })
+        .collect();
     let mut unserved = Vec::new();
-    let served = select(&file.episodes, &bad, &gt, opts.limit.unwrap_or(usize::MAX), turn_rad, &mut unserved);
+    let served = select(
+        &file.episodes,
+        &bad,
+        &gt,
+        opts.limit.unwrap_or(usize::MAX),
+        turn_rad,
+        &mut unserved,
+    );
 
     output::prepare_out_dir(out_dir)?;
     let layout = BundleLayout::new(out_dir);
     output::write_meta(&layout, &meta)?;
     copy_input(&inputs.episodes, &layout.episodes(&opts.split))?;
     copy_input(&inputs.gt, &layout.gt(&opts.split))?;
-    copy_input(&inputs.fgr2r, &layout.subinstructions(Dataset::R2r, &opts.split))?;
+    copy_input(
+        &inputs.fgr2r,
+        &layout.subinstructions(Dataset::R2r, &opts.split),
+    )?;
 
     // Scans in order of their first served episode.
     let mut scans: Vec<String> = Vec::new();
@@ -226,7 +294,16 @@ pub(crate) fn write(out_dir: &Path, opts: &FromEpisodesOptions) -> Result<SynthR
         .map(|scan| {
             let eps: Vec<&Served> = served.iter().filter(|s| &s.scan == scan).collect();
             let floor_y = eps.first().map_or(0.0, |e| e.floor_y);
-            let scene = carve::carve(scan, floor_y, &carve_input(&eps), opts.seed, meta.agent.height_m).map_err(|_| SynthError::TooManyObjects { scene: scan.clone() })?;
+            let scene = carve::carve(
+                scan,
+                floor_y,
+                &carve_input(&eps),
+                opts.seed,
+                meta.agent.height_m,
+            )
+            .map_err(|_| SynthError::TooManyObjects {
+                scene: scan.clone(),
+            })?;
             Ok(SceneCtx::new(scene, &meta))
         })
         .collect::<Result<_, SynthError>>()?;
@@ -234,19 +311,45 @@ pub(crate) fn write(out_dir: &Path, opts: &FromEpisodesOptions) -> Result<SynthR
     // Every pose must be on the carved navmesh; by construction it is, but never assume.
     let mut replayed: Vec<(&Served, &SceneCtx)> = Vec::new();
     for s in &served {
-        let Some(ctx) = scans.iter().position(|x| x == &s.scan).map(|k| &ctxs[k]) else { continue };
-        if s.poses.iter().all(|p| ctx.walkable_at(p.position[0], p.position[2])) {
+        let Some(ctx) = scans.iter().position(|x| x == &s.scan).map(|k| &ctxs[k]) else {
+            continue;
+        };
+        if s.poses
+            .iter()
+            .all(|p| ctx.walkable_at(p.position[0], p.position[2]))
+        {
             replayed.push((s, ctx));
         } else {
-            unserved.push((s.id.clone(), "a GT location is not walkable in the carved scene".into()));
+            unserved.push((
+                s.id.clone(),
+                "a GT location is not walkable in the carved scene".into(),
+            ));
         }
     }
     for ctx in &ctxs {
         output::write_scene(&layout, &ctx.scene, &ctx.walkable)?;
     }
     let cam = Camera::from_meta(&meta);
-    let frames: Vec<usize> = replayed.par_iter().map(|(s, ctx)| output::write_replay(&layout, &opts.split, &s.id, &ctx.scene, &s.poses, &s.actions, &cam)).collect::<Result<_, _>>()?;
-    let report = SynthReport { episodes_written: replayed.len(), frames_written: frames.iter().sum(), scenes_written: ctxs.len(), unserved };
+    let frames: Vec<usize> = replayed
+        .par_iter()
+        .map(|(s, ctx)| {
+            output::write_replay(
+                &layout,
+                &opts.split,
+                &s.id,
+                &ctx.scene,
+                &s.poses,
+                &s.actions,
+                &cam,
+            )
+        })
+        .collect::<Result<_, _>>()?;
+    let report = SynthReport {
+        episodes_written: replayed.len(),
+        frames_written: frames.iter().sum(),
+        scenes_written: ctxs.len(),
+        unserved,
+    };
     let generator = json!({
         "mode": "from_episodes",
         "seed": opts.seed,

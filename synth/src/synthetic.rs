@@ -56,19 +56,38 @@ impl SceneCtx {
             .zip(&sem.objects)
             .filter(|(o, _)| o.kind == ObjectKind::Furniture)
             .map(|(o, s)| {
-                let region = scene.region(o.region).map(|r| r.category.clone()).unwrap_or_default();
-                (o.category.clone(), region, [s.aabb.center[0], s.aabb.center[2]])
+                let region = scene
+                    .region(o.region)
+                    .map(|r| r.category.clone())
+                    .unwrap_or_default();
+                (
+                    o.category.clone(),
+                    region,
+                    [s.aabb.center[0], s.aabb.center[2]],
+                )
             })
             .collect();
-        Self { scene, walkable, clearance_m, furniture }
+        Self {
+            scene,
+            walkable,
+            clearance_m,
+            furniture,
+        }
     }
 
     pub(crate) fn nav(&self) -> NavGrid<'_> {
-        NavGrid { grid: &self.scene.grid, walkable: &self.walkable, clearance_m: &self.clearance_m }
+        NavGrid {
+            grid: &self.scene.grid,
+            walkable: &self.walkable,
+            clearance_m: &self.clearance_m,
+        }
     }
 
     pub(crate) fn walkable_at(&self, x: f64, z: f64) -> bool {
-        self.scene.grid.idx_at(x, z).is_some_and(|k| self.walkable[k])
+        self.scene
+            .grid
+            .idx_at(x, z)
+            .is_some_and(|k| self.walkable[k])
     }
 }
 
@@ -80,7 +99,6 @@ pub(crate) struct Planned {
     pub start_yaw_rad: f64,
     pub follow: Follow,
     pub reference: Vec<[f64; 2]>,
-    pub ref_s: Vec<f64>,
     pub instructions: [Instruction; 3],
     pub own: usize,
     pub viewpoints: Vec<String>,
@@ -107,13 +125,22 @@ pub(crate) fn scene_id(name: &str) -> String {
 
 fn check_options(opts: &SynthOptions) -> Result<(), SynthError> {
     if opts.scenes == 0 || opts.scenes > 999 {
-        return Err(SynthError::Options(format!("scenes must be in 1..=999, got {}", opts.scenes)));
+        return Err(SynthError::Options(format!(
+            "scenes must be in 1..=999, got {}",
+            opts.scenes
+        )));
     }
     if !(16..=2048).contains(&opts.image_size) {
-        return Err(SynthError::Options(format!("image_size must be in 16..=2048, got {}", opts.image_size)));
+        return Err(SynthError::Options(format!(
+            "image_size must be in 16..=2048, got {}",
+            opts.image_size
+        )));
     }
     if opts.split.is_empty() || opts.split.contains(['/', '\\']) || opts.split.starts_with('.') {
-        return Err(SynthError::Options(format!("split {:?} is not a plain file-name part", opts.split)));
+        return Err(SynthError::Options(format!(
+            "split {:?} is not a plain file-name part",
+            opts.split
+        )));
     }
     Ok(())
 }
@@ -125,7 +152,13 @@ fn endpoint_cells(ctx: &SceneCtx) -> Vec<(u16, Vec<usize>)> {
         .regions
         .iter()
         .map(|r| {
-            let cells = (0..g.len()).filter(|&k| ctx.walkable[k] && ctx.clearance_m[k] >= ENDPOINT_CLEARANCE_M && g.cells[k].region == r.id).collect();
+            let cells = (0..g.len())
+                .filter(|&k| {
+                    ctx.walkable[k]
+                        && ctx.clearance_m[k] >= ENDPOINT_CLEARANCE_M
+                        && g.cells[k].region == r.id
+                })
+                .collect();
             (r.id, cells)
         })
         .filter(|(_, c): &(u16, Vec<usize>)| !c.is_empty())
@@ -133,23 +166,42 @@ fn endpoint_cells(ctx: &SceneCtx) -> Vec<(u16, Vec<usize>)> {
 }
 
 /// A start/goal pair's path and follower run, if the follower reaches the goal.
-fn try_pair(ctx: &SceneCtx, cells: &[usize], start_yaw_rad: f64, motion: &Motion) -> Option<(Vec<[f64; 2]>, Follow)> {
+fn try_pair(
+    ctx: &SceneCtx,
+    cells: &[usize],
+    start_yaw_rad: f64,
+    motion: &Motion,
+) -> Option<(Vec<[f64; 2]>, Follow)> {
     let nav = ctx.nav();
     let waypoints = path::smooth(&nav, cells);
-    let follow = follower::follow(&waypoints, start_yaw_rad, motion, &|x, z| ctx.walkable_at(x, z))?;
+    let follow = follower::follow(&waypoints, start_yaw_rad, motion, &|x, z| {
+        ctx.walkable_at(x, z)
+    })?;
     Some((waypoints, follow))
 }
 
 /// Plans episode `k` of scene `scene_index`: random start in one room, random goal in another
 /// at a moderate distance, retried until the episode has MIN_FRAMES..=MAX_FRAMES frames (else
 /// the attempt closest to that range).
-fn plan_route(ctx: &SceneCtx, endpoints: &[(u16, Vec<usize>)], seed: u64, scene_index: usize, k: usize, motion: &Motion) -> Result<(Vec<[f64; 2]>, Follow, f64), String> {
+fn plan_route(
+    ctx: &SceneCtx,
+    endpoints: &[(u16, Vec<usize>)],
+    seed: u64,
+    scene_index: usize,
+    k: usize,
+    motion: &Motion,
+) -> Result<(Vec<[f64; 2]>, Follow, f64), String> {
     let nav = ctx.nav();
     let mut best: Option<(usize, Vec<[f64; 2]>, Follow, f64)> = None;
     for attempt in 0..ATTEMPTS {
-        let mut rng = KeyedRng::new(seed, scene_index as u64, k as u64, Purpose::StartGoal).child(attempt);
-        let Some((start_region, starts)) = rng.pick(endpoints) else { break };
-        let Some(&start) = rng.pick(starts) else { continue };
+        let mut rng =
+            KeyedRng::new(seed, scene_index as u64, k as u64, Purpose::StartGoal).child(attempt);
+        let Some((start_region, starts)) = rng.pick(endpoints) else {
+            break;
+        };
+        let Some(&start) = rng.pick(starts) else {
+            continue;
+        };
         let (dist, pred) = path::dijkstra(&nav, start);
         let goals: Vec<usize> = endpoints
             .iter()
@@ -161,7 +213,9 @@ fn plan_route(ctx: &SceneCtx, endpoints: &[(u16, Vec<usize>)], seed: u64, scene_
             let Some(&goal) = rng.pick(&goals) else { break };
             let cells = path::extract(&pred, &dist, goal);
             let yaw = rng.range_f64(-std::f64::consts::PI, std::f64::consts::PI);
-            let Some((waypoints, follow)) = try_pair(ctx, &cells, yaw, motion) else { continue };
+            let Some((waypoints, follow)) = try_pair(ctx, &cells, yaw, motion) else {
+                continue;
+            };
             let frames = follow.actions.len();
             let miss = MIN_FRAMES.saturating_sub(frames) + frames.saturating_sub(MAX_FRAMES);
             if miss == 0 {
@@ -172,34 +226,69 @@ fn plan_route(ctx: &SceneCtx, endpoints: &[(u16, Vec<usize>)], seed: u64, scene_
             }
         }
     }
-    best.map(|(_, w, f, y)| (w, f, y)).ok_or_else(|| "no start and goal in different rooms are connected at a suitable distance".to_string())
+    best.map(|(_, w, f, y)| (w, f, y)).ok_or_else(|| {
+        "no start and goal in different rooms are connected at a suitable distance".to_string()
+    })
 }
 
 fn viewpoint_ids(seed: u64, scene_index: usize, k: usize, n: usize) -> Vec<String> {
     let mut rng = KeyedRng::new(seed, scene_index as u64, k as u64, Purpose::Viewpoints);
-    (0..n).map(|_| format!("{:016x}{:016x}", rng.next_u64(), rng.next_u64())).collect()
+    (0..n)
+        .map(|_| format!("{:016x}{:016x}", rng.next_u64(), rng.next_u64()))
+        .collect()
 }
 
-fn plan_episode(ctx: &SceneCtx, endpoints: &[(u16, Vec<usize>)], seed: u64, scene_index: usize, k: usize, motion: &Motion) -> Result<Planned, String> {
+fn plan_episode(
+    ctx: &SceneCtx,
+    endpoints: &[(u16, Vec<usize>)],
+    seed: u64,
+    scene_index: usize,
+    k: usize,
+    motion: &Motion,
+) -> Result<Planned, String> {
     let (path, follow, start_yaw_rad) = plan_route(ctx, endpoints, seed, scene_index, k, motion)?;
     let geodesic_m = path::polyline_length(&path);
     let n = ((geodesic_m / REFERENCE_SPACING_M).round() as usize + 1).max(2);
     let reference = path::resample(&path, n);
-    let ref_s: Vec<f64> = (0..n).map(|i| geodesic_m * i as f64 / (n - 1) as f64).collect();
+    let ref_s: Vec<f64> = (0..n)
+        .map(|i| geodesic_m * i as f64 / (n - 1) as f64)
+        .collect();
     let ref_regions: Vec<String> = reference
         .iter()
-        .map(|p| ctx.scene.region(ctx.scene.region_at(p[0], p[1])).map(|r| r.category.clone()).unwrap_or_default())
+        .map(|p| {
+            ctx.scene
+                .region(ctx.scene.region_at(p[0], p[1]))
+                .map(|r| r.category.clone())
+                .unwrap_or_default()
+        })
         .collect();
-    let facts = PathFacts { path: &path, ref_s: &ref_s, ref_regions: &ref_regions, furniture: &ctx.furniture };
+    let facts = PathFacts {
+        path: &path,
+        ref_s: &ref_s,
+        ref_regions: &ref_regions,
+        furniture: &ctx.furniture,
+    };
     let mut rng = KeyedRng::new(seed, scene_index as u64, k as u64, Purpose::Language);
     let (instructions, own) = language::annotate(&facts, &mut rng);
     let viewpoints = viewpoint_ids(seed, scene_index, k, n);
-    Ok(Planned { scene: scene_index, path, geodesic_m, start_yaw_rad, follow, reference, ref_s, instructions, own, viewpoints })
+    Ok(Planned {
+        scene: scene_index,
+        path,
+        geodesic_m,
+        start_yaw_rad,
+        follow,
+        reference,
+        instructions,
+        own,
+        viewpoints,
+    })
 }
 
 /// How many episodes each scene gets: an even split, the first scenes taking the remainder.
 fn episodes_per_scene(total: usize, scenes: usize) -> Vec<usize> {
-    (0..scenes).map(|s| total / scenes + usize::from(s < total % scenes)).collect()
+    (0..scenes)
+        .map(|s| total / scenes + usize::from(s < total % scenes))
+        .collect()
 }
 
 fn xyz(p: [f64; 2], y: f64) -> [f64; 3] {
@@ -228,8 +317,12 @@ fn episode_json(p: &Planned, n: usize, scene: &Scene, dataset: Dataset, vocab: &
     let goal = *p.path.last().unwrap_or(&start);
     let text = p.instructions[p.own].text();
     let instruction = match dataset {
-        Dataset::R2r => json!({"instruction_text": text, "instruction_tokens": language::token_ids(&text, vocab, TOKEN_LEN)}),
-        Dataset::Rxr => json!({"instruction_id": instruction_id(n), "instruction_text": text, "language": "en-US", "annotator_id": 0}),
+        Dataset::R2r => {
+            json!({"instruction_text": text, "instruction_tokens": language::token_ids(&text, vocab, TOKEN_LEN)})
+        }
+        Dataset::Rxr => {
+            json!({"instruction_id": instruction_id(n), "instruction_text": text, "language": "en-US", "annotator_id": 0})
+        }
     };
     json!({
         "episode_id": json_id(dataset, n),
@@ -245,7 +338,11 @@ fn episode_json(p: &Planned, n: usize, scene: &Scene, dataset: Dataset, vocab: &
 }
 
 fn vocab_json(vocab: &[String]) -> Value {
-    let index: serde_json::Map<String, Value> = vocab.iter().enumerate().map(|(i, w)| (w.clone(), json!(i))).collect();
+    let index: serde_json::Map<String, Value> = vocab
+        .iter()
+        .enumerate()
+        .map(|(i, w)| (w.clone(), json!(i)))
+        .collect();
     json!({
         "word_list": vocab,
         "word2idx_dict": index,
@@ -273,8 +370,16 @@ fn r2r_heading(yaw_rad: f64) -> f64 {
 }
 
 fn fgr2r_json(p: &Planned, n: usize, scene: &Scene) -> Value {
-    let tokens: Vec<Vec<Vec<String>>> = p.instructions.iter().map(|i| i.subs.iter().map(|s| s.tokens.clone()).collect()).collect();
-    let chunks: Vec<Vec<[usize; 2]>> = p.instructions.iter().map(|i| i.subs.iter().map(|s| [s.start + 1, s.end + 1]).collect()).collect();
+    let tokens: Vec<Vec<Vec<String>>> = p
+        .instructions
+        .iter()
+        .map(|i| i.subs.iter().map(|s| s.tokens.clone()).collect())
+        .collect();
+    let chunks: Vec<Vec<[usize; 2]>> = p
+        .instructions
+        .iter()
+        .map(|i| i.subs.iter().map(|s| [s.start + 1, s.end + 1]).collect())
+        .collect();
     json!({
         "distance": (p.geodesic_m * 100.0).round() / 100.0,
         "scan": scene.name,
@@ -302,15 +407,26 @@ fn landmark_json(p: &Planned, n: usize, scene: &Scene) -> Value {
 }
 
 /// Writes the VLN-CE episode and GT files and the sub-instruction file.
-fn write_annotations(layout: &BundleLayout, opts: &SynthOptions, planned: &[(usize, Planned)], ctxs: &[SceneCtx]) -> Result<(), SynthError> {
+fn write_annotations(
+    layout: &BundleLayout,
+    opts: &SynthOptions,
+    planned: &[(usize, Planned)],
+    ctxs: &[SceneCtx],
+) -> Result<(), SynthError> {
     let vocab = language::vocabulary();
-    let episodes: Vec<Value> = planned.iter().map(|(n, p)| episode_json(p, *n, &ctxs[p.scene].scene, opts.dataset, &vocab)).collect();
+    let episodes: Vec<Value> = planned
+        .iter()
+        .map(|(n, p)| episode_json(p, *n, &ctxs[p.scene].scene, opts.dataset, &vocab))
+        .collect();
     let root = match opts.dataset {
         Dataset::R2r => json!({"episodes": episodes, "instruction_vocab": vocab_json(&vocab)}),
         Dataset::Rxr => json!({"episodes": episodes}),
     };
     output::write_json_gz(&layout.episodes(&opts.split), &root)?;
-    let gt: serde_json::Map<String, Value> = planned.iter().map(|(n, p)| (n.to_string(), gt_json(p, ctxs[p.scene].scene.floor_y))).collect();
+    let gt: serde_json::Map<String, Value> = planned
+        .iter()
+        .map(|(n, p)| (n.to_string(), gt_json(p, ctxs[p.scene].scene.floor_y)))
+        .collect();
     output::write_json_gz(&layout.gt(&opts.split), &Value::Object(gt))?;
     let sub: Vec<Value> = planned
         .iter()
@@ -331,17 +447,41 @@ pub(crate) fn write(out_dir: &Path, opts: &SynthOptions) -> Result<SynthReport, 
         .into_par_iter()
         .map(|s| {
             let name = scene_name(s);
-            let plan = floorplan::generate(&name, opts.seed, s as u64, meta.agent.radius_m, meta.agent.height_m).map_err(|_| SynthError::TooManyObjects { scene: name.clone() })?;
-            Ok(SceneCtx::new(plan.scene, &meta))
+            let scene = floorplan::generate(
+                &name,
+                opts.seed,
+                s as u64,
+                meta.agent.radius_m,
+                meta.agent.height_m,
+            )
+            .map_err(|_| SynthError::TooManyObjects {
+                scene: name.clone(),
+            })?;
+            Ok(SceneCtx::new(scene, &meta))
         })
         .collect::<Result<_, SynthError>>()?;
     let endpoints: Vec<Vec<(u16, Vec<usize>)>> = ctxs.par_iter().map(endpoint_cells).collect();
-    let motion = Motion { step_m: meta.actions.forward_step_m, turn_rad: meta.actions.turn_deg.to_radians(), max_actions: 4 * MAX_FRAMES };
-    let jobs: Vec<(usize, usize)> = episodes_per_scene(opts.episodes, opts.scenes).into_iter().enumerate().flat_map(|(s, n)| (0..n).map(move |k| (s, k))).collect();
-    let results: Vec<Result<Planned, String>> = jobs.par_iter().map(|&(s, k)| plan_episode(&ctxs[s], &endpoints[s], opts.seed, s, k, &motion)).collect();
+    let motion = Motion {
+        step_m: meta.actions.forward_step_m,
+        turn_rad: meta.actions.turn_deg.to_radians(),
+        max_actions: 4 * MAX_FRAMES,
+    };
+    let jobs: Vec<(usize, usize)> = episodes_per_scene(opts.episodes, opts.scenes)
+        .into_iter()
+        .enumerate()
+        .flat_map(|(s, n)| (0..n).map(move |k| (s, k)))
+        .collect();
+    let results: Vec<Result<Planned, String>> = jobs
+        .par_iter()
+        .map(|&(s, k)| plan_episode(&ctxs[s], &endpoints[s], opts.seed, s, k, &motion))
+        .collect();
     let mut planned = Vec::with_capacity(results.len());
     for (&(s, k), r) in jobs.iter().zip(results) {
-        let p = r.map_err(|reason| SynthError::Planning { scene: scene_name(s), index: k, reason })?;
+        let p = r.map_err(|reason| SynthError::Planning {
+            scene: scene_name(s),
+            index: k,
+            reason,
+        })?;
         planned.push((planned.len() + 1, p));
     }
 
@@ -356,10 +496,23 @@ pub(crate) fn write(out_dir: &Path, opts: &SynthOptions) -> Result<SynthReport, 
         .map(|(n, p)| {
             let scene = &ctxs[p.scene].scene;
             let poses: Vec<Pose> = follower::poses_at(&p.follow, scene.floor_y);
-            output::write_replay(&layout, &opts.split, &n.to_string(), scene, &poses, &p.follow.actions, &cam)
+            output::write_replay(
+                &layout,
+                &opts.split,
+                &n.to_string(),
+                scene,
+                &poses,
+                &p.follow.actions,
+                &cam,
+            )
         })
         .collect::<Result<_, _>>()?;
-    let report = SynthReport { episodes_written: planned.len(), frames_written: frames.iter().sum(), scenes_written: ctxs.len(), unserved: Vec::new() };
+    let report = SynthReport {
+        episodes_written: planned.len(),
+        frames_written: frames.iter().sum(),
+        scenes_written: ctxs.len(),
+        unserved: Vec::new(),
+    };
     let generator = json!({
         "mode": "procedural",
         "seed": opts.seed,
