@@ -61,7 +61,7 @@ pub fn decode_parquet(bytes: Vec<u8>) -> Result<RecordBatch, SchemaError> {
 fn arrow_select_concat(schema: &arrow_schema::SchemaRef, batches: &[RecordBatch]) -> Result<RecordBatch, SchemaError> {
     match batches {
         [] => Ok(RecordBatch::new_empty(schema.clone())),
-        [one] => Ok(one.clone()),
+        [one] => one.clone().with_schema(schema.clone()).map_err(|e| SchemaError::Arrow(e.to_string())),
         many => {
             let cols = (0..schema.fields().len())
                 .map(|i| {

@@ -1,0 +1,225 @@
+//! Properties of a complete build of synthetic bundles: every table, the families, the
+//! geometry, and the physics of the stored targets.
+
+mod common;
+
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+
+use arrow_array::Array;
+use cofls_kernels::edt::Edt;
+use cofls_pipeline::default_bundle::ensure_default_bundle;
+use cofls_pipeline::manifest::read_manifest;
+use cofls_pipeline::store::OutputLayout;
+use cofls_schemas::parquet_io::read_kv_metadata;
+use cofls_schemas::{BevRow, EpisodeRow, Family, FieldRow, FrameRow, GeodesicRow, RasterGeometry, SlotRow, TableContext, TargetRow};
+use common::*;
+
+struct Built {
+    ctx: TableContext,
+    frames: Vec<FrameRow>,
+    slots: Vec<SlotRow>,
+    bev: Vec<BevRow>,
+    geo: Vec<GeodesicRow>,
+    fields: Vec<FieldRow>,
+    targets: Vec<TargetRow>,
+}
+
+fn load(out: &std::path::Path, cfg: &cofls_pipeline::config::ResolvedConfig) -> Built {
+    let ctx = default_context(cfg);
+    Built {
+        ctx,
+        frames: read_table(out, "frames", &ctx),
+        slots: read_table(out, "slots", &ctx),
+        bev: read_table(out, "bev", &ctx),
+        geo: read_table(out, "geodesic", &ctx),
+        fields: read_table(out, "fields", &ctx),
+        targets: read_table(out, "targets", &ctx),
+    }
+}
+
+#[test]
+fn default_build_is_complete_and_physically_sound() {
+    let out = scratch("default-build");
+    let bundle = ensure_default_bundle(&OutputLayout::new(&out)).unwrap();
+    let cfg = config("");
+    let report = run_build(&bundle, &out, &cfg, 2);
+    assert!(report.manifest_written);
+    let b = load(&out, &cfg);
+    let episodes: Vec<EpisodeRow> = read_table(&out, "episodes", &b.ctx);
+    assert!(!episodes.is_empty() && !b.frames.is_empty() && !b.geo.is_empty());
+    assert_eq!(b.fields.len(), b.geo.len());
+    assert_eq!(b.targets.len(), b.geo.len());
+
+    families_appear_and_texts_name_targets(&b);
+    trajectories_start_at_origin_and_end_at_goal(&b);
+    distances_are_ordered(&b);
+    field_directions_are_unit_and_escapes_approach_free_space(&b);
+    geometry_metadata_matches_arrays(&out, &b.ctx.geometry);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+fn families_appear_and_texts_name_targets(b: &Built) {
+    let by_key: HashMap<(&str, u32, u16), &SlotRow> = b.slots.iter().map(|s| ((s.episode_id.as_str(), s.frame_idx, s.candidate), s)).collect();
+    let mut seen: BTreeMap<String, usize> = BTreeMap::new();
+    for g in &b.geo {
+        *seen.entry(g.family.clone()).or_default() += 1;
+        let s = by_key[&(g.episode_id.as_str(), g.frame_idx, g.candidate)];
+        assert_eq!(s.family, g.family);
+        let fam = Family::parse(&s.family).unwrap();
+        if fam.is_object() || (fam.is_region() && fam != Family::ImplicitTurn) {
+            let name = s.target_name.as_deref().unwrap();
+            assert!(s.instruction.contains(name), "{:?} does not name {name}", s.instruction);
+        }
+        if fam == Family::Anchor {
+            assert_eq!(g.slot, 0);
+        } else {
+            assert!(g.slot > 0);
+        }
+    }
+    for f in Family::ALL {
+        if f == Family::Forward {
+            continue; // off by default
+        }
+        assert!(seen.get(f.as_str()).copied().unwrap_or(0) > 0, "family {f} never appears in the default build: {seen:?}");
+    }
+}
+
+fn traj_end(t: &TargetRow) -> [f32; 2] {
+    let n = t.trajectory.len();
+    [t.trajectory[n - 2], t.trajectory[n - 1]]
+}
+
+fn trajectories_start_at_origin_and_end_at_goal(b: &Built) {
+    let g = &b.ctx.geometry;
+    for (geo, t) in b.geo.iter().zip(&b.targets) {
+        assert_eq!((geo.episode_id.as_str(), geo.frame_idx, geo.slot), (t.episode_id.as_str(), t.frame_idx, t.slot));
+        assert_eq!([t.trajectory[0], t.trajectory[1]], [0.0, 0.0]);
+        let (gx, gy) = g.center(geo.goal_row as usize, geo.goal_col as usize);
+        let at_origin_cell = (geo.agent_row, geo.agent_col) == (0, g.k as u16);
+        if t.path_length_m > 0.0 || at_origin_cell {
+            let end = traj_end(t);
+            assert!((f64::from(end[0]) - gx).abs() < 1e-5 && (f64::from(end[1]) - gy).abs() < 1e-5, "trajectory ends at {end:?}, goal ({gx}, {gy})");
+        }
+        assert!(geo.agent_d_w.is_finite(), "retained slots reach their goal");
+    }
+}
+
+fn distances_are_ordered(b: &Built) {
+    let g = &b.ctx.geometry;
+    for geo in b.geo.iter().step_by(3) {
+        let (gx, gy) = g.center(geo.goal_row as usize, geo.goal_col as usize);
+        for i in 0..g.cells() {
+            let (dw, dm) = (geo.d_w[i], geo.d_m[i]);
+            if !dw.is_finite() {
+                assert!(!dm.is_finite());
+                continue;
+            }
+            let (x, y) = g.center(i / g.cols, i % g.cols);
+            let euclid = (x - gx).hypot(y - gy) as f32;
+            assert!(dw + 1e-4 >= dm && dm + 1e-4 >= euclid, "D_w {dw} >= D_m {dm} >= euclid {euclid} fails");
+        }
+    }
+}
+
+fn field_directions_are_unit_and_escapes_approach_free_space(b: &Built) {
+    let g = &b.ctx.geometry;
+    let mut edt = Edt::new();
+    let n = g.cells();
+    let (mut dist, mut checked_escape) = (vec![0f32; n], 0usize);
+    for (geo, f) in b.geo.iter().zip(&b.fields).step_by(5) {
+        let reach: Vec<bool> = geo.d_w.iter().map(|d| d.is_finite()).collect();
+        edt.run(&reach, g.rows, g.cols, &mut dist, None);
+        for i in 0..n {
+            let (vx, vy) = (f.field.get(2 * i), f.field.get(2 * i + 1));
+            let mag = (vx * vx + vy * vy).sqrt();
+            if reach[i] {
+                // |V| = D_m / v_norm with a unit direction (f16 storage: relative error ~1e-3).
+                let want = geo.d_m[i] / 5.0;
+                if geo.d_m[i] > 0.0 {
+                    assert!((mag - want).abs() <= 2e-3 * want.max(0.05), "cell {i}: |V| {mag}, D_m/v_norm {want}");
+                } else {
+                    assert_eq!(mag, 0.0);
+                }
+            } else {
+                assert!((mag - 1.0).abs() < 2e-3, "escape speed is s_esc = 1: {mag}");
+                let ang = vy.atan2(vx);
+                let (r, c) = ((i / g.cols) as isize + ang.cos().round() as isize, (i % g.cols) as isize + ang.sin().round() as isize);
+                if r >= 0 && c >= 0 && (r as usize) < g.rows && (c as usize) < g.cols {
+                    let j = r as usize * g.cols + c as usize;
+                    assert!(dist[j] < dist[i], "escape vector at {i} does not approach reachable space");
+                    checked_escape += 1;
+                }
+            }
+        }
+    }
+    assert!(checked_escape > 1000);
+}
+
+fn geometry_metadata_matches_arrays(out: &std::path::Path, g: &RasterGeometry) {
+    let m = read_manifest(&OutputLayout::new(out)).unwrap();
+    assert_eq!(m.raster["rows"], g.rows);
+    assert_eq!(m.raster["cols"], g.cols);
+    for table in ["bev", "geodesic", "fields"] {
+        let f = m.files().into_iter().find(|f| f.file.starts_with(&format!("data/{table}/"))).unwrap().clone();
+        let kv = read_kv_metadata(std::fs::read(out.join(&f.file)).unwrap()).unwrap();
+        let raster: serde_json::Value = serde_json::from_str(&kv["cofls.raster"]).unwrap();
+        assert_eq!(raster["rows"], g.rows, "{table}");
+        assert_eq!(raster["cols"], g.cols, "{table}");
+        assert_eq!(raster["res_m"], g.res_m, "{table}");
+    }
+}
+
+#[test]
+fn fine_raster_builds_with_matching_geometry() {
+    let dir = scratch("fine-raster");
+    let bundle = dir.join("bundle");
+    synth(&bundle, &small_synth_options(3));
+    let out = dir.join("out");
+    let cfg = config("[bev]\nres_m = 0.05\n");
+    run_build(&bundle, &out, &cfg, 2);
+    let b = load(&out, &cfg);
+    assert_eq!((b.ctx.geometry.rows, b.ctx.geometry.cols), (101, 201));
+    assert!(!b.geo.is_empty());
+    for geo in &b.geo {
+        assert_eq!(geo.d_w.len(), 101 * 201);
+    }
+    for f in &b.fields {
+        assert_eq!(f.field.len(), 2 * 101 * 201);
+    }
+    trajectories_start_at_origin_and_end_at_goal(&b);
+    distances_are_ordered(&b);
+    geometry_metadata_matches_arrays(&out, &b.ctx.geometry);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn tables_are_shard_aligned_and_sorted() {
+    let dir = scratch("aligned");
+    let bundle = dir.join("bundle");
+    synth(&bundle, &small_synth_options(5));
+    let out = dir.join("out");
+    let cfg = config("[pipeline]\nepisodes_per_shard = 1\n");
+    run_build(&bundle, &out, &cfg, 2);
+    let ctx = default_context(&cfg);
+    let m = read_manifest(&OutputLayout::new(&out)).unwrap();
+    assert!(m.shards.len() >= 2);
+    for s in &m.shards {
+        let shard_eps: BTreeSet<String> = s.episodes.iter().map(|e| e.split_once('/').unwrap().1.to_string()).collect();
+        for table in ["episodes", "frames", "slots", "bev", "geodesic", "fields", "targets"] {
+            let f = m.stages.values().flat_map(|st| st.shards.iter()).find(|e| e.shard == s.index && e.files.contains_key(table)).unwrap();
+            let batch = cofls_schemas::parquet_io::decode_parquet(std::fs::read(out.join(&f.files[table].file)).unwrap()).unwrap();
+            let ids = batch.column_by_name("episode_id").unwrap();
+            let ids = ids.as_any().downcast_ref::<arrow_array::StringArray>().unwrap();
+            for i in 0..ids.len() {
+                assert!(shard_eps.contains(ids.value(i)), "{table} of shard {} holds episode {}", s.index, ids.value(i));
+            }
+        }
+    }
+    let frames: Vec<FrameRow> = read_table(&out, "frames", &ctx);
+    for w in frames.windows(2) {
+        if w[0].episode_id == w[1].episode_id {
+            assert!(w[1].frame_idx > w[0].frame_idx, "frames sorted by frame within an episode");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
