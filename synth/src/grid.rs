@@ -99,9 +99,10 @@ impl Grid {
 
     /// The cell containing world (x, z), if inside the grid.
     pub(crate) fn cell_at(&self, x: f64, z: f64) -> Option<(usize, usize)> {
-        let gx = ((x - self.origin_x) / self.cell_m).floor();
-        let gz = ((z - self.origin_z) / self.cell_m).floor();
-        if gx < 0.0 || gz < 0.0 || !gx.is_finite() || !gz.is_finite() {
+        let gx = (x - self.origin_x) / self.cell_m;
+        let gz = (z - self.origin_z) / self.cell_m;
+        // Truncation is floor() for non-negative values, and much cheaper on the render path.
+        if !(gx >= 0.0 && gz >= 0.0 && gx.is_finite() && gz.is_finite()) {
             return None;
         }
         let (i, j) = (gx as usize, gz as usize);

@@ -294,12 +294,19 @@ pub(crate) fn render(scene: &Scene, pose: &Pose, cam: &Camera) -> Frame {
             let Some((t, id, rgb)) = shade(scene, hit, origin, dir, cam_h, b) else {
                 continue;
             };
-            frame.depth_mm[k] = (t * 1000.0).round().clamp(1.0, max_mm) as u16;
+            // Equal to round() for positive depths, without the library call.
+            frame.depth_mm[k] = (t * 1000.0 + 0.5).clamp(1.0, max_mm) as u16;
             frame.semantic[k] = id;
             frame.rgb[3 * k..3 * k + 3].copy_from_slice(&rgb);
         }
     }
     frame
+}
+
+/// floor() as an integer by truncation and correction (a library call otherwise).
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    t - i64::from((t as f64) > x)
 }
 
 /// Depth, semantic id and colour of a hit (None for the void).
@@ -329,8 +336,8 @@ fn shade(
             let region = scene.region_at(p[0], p[1]);
             let id = scene.region(region).map_or(0, |r| r.floor_obj);
             // A 0.5 m checker so that motion is visible on the floor.
-            let checker = ((p[0] / 0.5).floor() + (p[1] / 0.5).floor()).rem_euclid(2.0);
-            (t, id, 0.92 + 0.1 * checker)
+            let checker = (floor_i64(2.0 * p[0]) + floor_i64(2.0 * p[1])) & 1;
+            (t, id, 0.92 + 0.1 * checker as f64)
         }
         Hit::Ceiling { t } => {
             let p = [origin[0] + t * dir[0], origin[1] + t * dir[1]];
@@ -341,7 +348,9 @@ fn shade(
     let base = scene.object(id).map_or([0.5, 0.5, 0.5], |o| o.rgb);
     let fog = 1.0 / (1.0 + 0.05 * t);
     let lit = (light * fog) as f32;
-    let rgb = base.map(|c| (c * lit * 255.0).round().clamp(0.0, 255.0) as u8);
+    // `as u8` saturates; +0.5 rounds (values are never negative). No `round()`: without SSE4.1
+    // it is a library call, and it was a tenth of the frame time.
+    let rgb = base.map(|c| (c * lit * 255.0 + 0.5) as u8);
     Some((t, id, rgb))
 }
 
