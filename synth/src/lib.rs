@@ -40,6 +40,7 @@ use std::path::{Path, PathBuf};
 
 pub use cofls_bundle::meta::Dataset;
 
+mod annotations;
 mod carve;
 mod error;
 mod floorplan;
@@ -51,6 +52,7 @@ mod output;
 mod palette;
 mod path;
 mod pose;
+mod prepared;
 mod real;
 mod render;
 mod rng;

@@ -23,8 +23,8 @@ use crate::carve::{self, CarveInput};
 use crate::error::SynthError;
 use crate::output;
 use crate::pose::{self, Pose, STOP};
+use crate::prepared::{check_split, meta_for, PreparedScene};
 use crate::render::Camera;
-use crate::synthetic::{meta_for, SceneCtx};
 use crate::{FromEpisodesOptions, SynthReport};
 
 /// Height span above which an episode is taken to use stairs or change floors.
@@ -235,12 +235,7 @@ fn carve_input(episodes: &[&Served]) -> CarveInput {
 }
 
 pub(crate) fn write(out_dir: &Path, opts: &FromEpisodesOptions) -> Result<SynthReport, SynthError> {
-    if opts.split.is_empty() || opts.split.contains(['/', '\\']) || opts.split.starts_with('.') {
-        return Err(SynthError::Options(format!(
-            "split {:?} is not a plain file-name part",
-            opts.split
-        )));
-    }
+    check_split(&opts.split)?;
     let inputs = find_inputs(&opts.episodes_dir, &opts.split)?;
     let file = read_episode_file(&inputs.episodes)?;
     let gt = read_gt_file(&inputs.gt)?;
@@ -289,7 +284,7 @@ pub(crate) fn write(out_dir: &Path, opts: &FromEpisodesOptions) -> Result<SynthR
             scans.push(s.scan.clone());
         }
     }
-    let ctxs: Vec<SceneCtx> = scans
+    let ctxs: Vec<PreparedScene> = scans
         .par_iter()
         .map(|scan| {
             let eps: Vec<&Served> = served.iter().filter(|s| &s.scan == scan).collect();
@@ -304,12 +299,12 @@ pub(crate) fn write(out_dir: &Path, opts: &FromEpisodesOptions) -> Result<SynthR
             .map_err(|_| SynthError::TooManyObjects {
                 scene: scan.clone(),
             })?;
-            Ok(SceneCtx::new(scene, &meta))
+            Ok(PreparedScene::new(scene, &meta))
         })
         .collect::<Result<_, SynthError>>()?;
 
     // Every pose must be on the carved navmesh; by construction it is, but never assume.
-    let mut replayed: Vec<(&Served, &SceneCtx)> = Vec::new();
+    let mut replayed: Vec<(&Served, &PreparedScene)> = Vec::new();
     for s in &served {
         let Some(ctx) = scans.iter().position(|x| x == &s.scan).map(|k| &ctxs[k]) else {
             continue;

@@ -3,21 +3,21 @@
 
 use std::path::Path;
 
-use cofls_bundle::meta::{BundleMeta, Dataset, Source};
 use cofls_bundle::BundleLayout;
 use rayon::prelude::*;
-use serde_json::{json, Value};
+use serde_json::json;
 
+use crate::annotations;
 use crate::error::SynthError;
 use crate::follower::{self, Follow, Motion};
 use crate::language::{self, Instruction, PathFacts};
 use crate::output;
-use crate::path::{self, NavGrid};
-use crate::pose::{quat_from_yaw, Pose};
+use crate::path;
+use crate::pose::Pose;
+use crate::prepared::{check_split, meta_for, PreparedScene};
 use crate::render::Camera;
 use crate::rng::{KeyedRng, Purpose};
-use crate::scene::{ObjectKind, Scene};
-use crate::{floorplan, walk, SynthOptions, SynthReport};
+use crate::{floorplan, SynthOptions, SynthReport};
 
 /// Episode length bounds in frames (= actions), as in R2R-CE's typical episodes.
 pub(crate) const MIN_FRAMES: usize = 40;
@@ -31,65 +31,6 @@ const ATTEMPTS: u64 = 40;
 const GOALS_PER_START: usize = 3;
 /// Spacing of reference-path points, like R2R viewpoints.
 const REFERENCE_SPACING_M: f64 = 2.0;
-/// VLN-CE success radius written into every goal.
-const GOAL_RADIUS_M: f64 = 3.0;
-/// R2R-CE pads instruction token lists to this length.
-const TOKEN_LEN: usize = 200;
-
-/// A scene with what planning and rendering need.
-pub(crate) struct SceneCtx {
-    pub scene: Scene,
-    pub walkable: Vec<bool>,
-    pub clearance_m: Vec<f32>,
-    /// Allow-list furniture: (category, region name, centre XZ).
-    pub furniture: Vec<(String, String, [f64; 2])>,
-}
-
-impl SceneCtx {
-    pub(crate) fn new(scene: Scene, meta: &BundleMeta) -> Self {
-        let walkable = walk::walkable_mask(&scene.grid, meta.agent.radius_m, meta.agent.height_m);
-        let clearance_m = walk::clearance_m(&scene.grid, meta.agent.height_m);
-        let sem = scene.semantics();
-        let furniture = scene
-            .objects
-            .iter()
-            .zip(&sem.objects)
-            .filter(|(o, _)| o.kind == ObjectKind::Furniture)
-            .map(|(o, s)| {
-                let region = scene
-                    .region(o.region)
-                    .map(|r| r.category.clone())
-                    .unwrap_or_default();
-                (
-                    o.category.clone(),
-                    region,
-                    [s.aabb.center[0], s.aabb.center[2]],
-                )
-            })
-            .collect();
-        Self {
-            scene,
-            walkable,
-            clearance_m,
-            furniture,
-        }
-    }
-
-    pub(crate) fn nav(&self) -> NavGrid<'_> {
-        NavGrid {
-            grid: &self.scene.grid,
-            walkable: &self.walkable,
-            clearance_m: &self.clearance_m,
-        }
-    }
-
-    pub(crate) fn walkable_at(&self, x: f64, z: f64) -> bool {
-        self.scene
-            .grid
-            .idx_at(x, z)
-            .is_some_and(|k| self.walkable[k])
-    }
-}
 
 /// One planned synthetic episode.
 pub(crate) struct Planned {
@@ -104,23 +45,8 @@ pub(crate) struct Planned {
     pub viewpoints: Vec<String>,
 }
 
-pub(crate) fn meta_for(dataset: Dataset, image_size: u32) -> BundleMeta {
-    let mut meta = BundleMeta::r2r_default(Source::Synth);
-    meta.dataset = dataset;
-    meta.sensor.rgb = [image_size, image_size];
-    meta.sensor.depth = [image_size, image_size];
-    if dataset == Dataset::Rxr {
-        meta.actions.turn_deg = 30.0;
-    }
-    meta
-}
-
-pub(crate) fn scene_name(index: usize) -> String {
+pub(crate) fn synth_scene_name(index: usize) -> String {
     format!("synth_{index:03}")
-}
-
-pub(crate) fn scene_id(name: &str) -> String {
-    format!("synth/{name}/{name}.glb")
 }
 
 fn check_options(opts: &SynthOptions) -> Result<(), SynthError> {
@@ -136,17 +62,11 @@ fn check_options(opts: &SynthOptions) -> Result<(), SynthError> {
             opts.image_size
         )));
     }
-    if opts.split.is_empty() || opts.split.contains(['/', '\\']) || opts.split.starts_with('.') {
-        return Err(SynthError::Options(format!(
-            "split {:?} is not a plain file-name part",
-            opts.split
-        )));
-    }
-    Ok(())
+    check_split(&opts.split)
 }
 
 /// Candidate endpoint cells per region: walkable with comfortable clearance.
-fn endpoint_cells(ctx: &SceneCtx) -> Vec<(u16, Vec<usize>)> {
+fn endpoint_cells(ctx: &PreparedScene) -> Vec<(u16, Vec<usize>)> {
     let g = &ctx.scene.grid;
     ctx.scene
         .regions
@@ -167,7 +87,7 @@ fn endpoint_cells(ctx: &SceneCtx) -> Vec<(u16, Vec<usize>)> {
 
 /// A start/goal pair's path and follower run, if the follower reaches the goal.
 fn try_pair(
-    ctx: &SceneCtx,
+    ctx: &PreparedScene,
     cells: &[usize],
     start_yaw_rad: f64,
     motion: &Motion,
@@ -184,7 +104,7 @@ fn try_pair(
 /// at a moderate distance, retried until the episode has MIN_FRAMES..=MAX_FRAMES frames (else
 /// the attempt closest to that range).
 fn plan_route(
-    ctx: &SceneCtx,
+    ctx: &PreparedScene,
     endpoints: &[(u16, Vec<usize>)],
     seed: u64,
     scene_index: usize,
@@ -239,7 +159,7 @@ fn viewpoint_ids(seed: u64, scene_index: usize, k: usize, n: usize) -> Vec<Strin
 }
 
 fn plan_episode(
-    ctx: &SceneCtx,
+    ctx: &PreparedScene,
     endpoints: &[(u16, Vec<usize>)],
     seed: u64,
     scene_index: usize,
@@ -291,162 +211,15 @@ fn episodes_per_scene(total: usize, scenes: usize) -> Vec<usize> {
         .collect()
 }
 
-fn xyz(p: [f64; 2], y: f64) -> [f64; 3] {
-    [p[0], y, p[1]]
-}
-
-/// An episode's id in the JSON: an int for R2R, a string for RxR (as in the real datasets).
-fn json_id(dataset: Dataset, n: usize) -> Value {
-    match dataset {
-        Dataset::R2r => json!(n),
-        Dataset::Rxr => json!(n.to_string()),
-    }
-}
-
-fn trajectory_id(n: usize) -> usize {
-    10_000 + n
-}
-
-fn instruction_id(n: usize) -> usize {
-    50_000 + n
-}
-
-fn episode_json(p: &Planned, n: usize, scene: &Scene, dataset: Dataset, vocab: &[String]) -> Value {
-    let y = scene.floor_y;
-    let start = p.follow.locations[0];
-    let goal = *p.path.last().unwrap_or(&start);
-    let text = p.instructions[p.own].text();
-    let instruction = match dataset {
-        Dataset::R2r => {
-            json!({"instruction_text": text, "instruction_tokens": language::token_ids(&text, vocab, TOKEN_LEN)})
-        }
-        Dataset::Rxr => {
-            json!({"instruction_id": instruction_id(n), "instruction_text": text, "language": "en-US", "annotator_id": 0})
-        }
-    };
-    json!({
-        "episode_id": json_id(dataset, n),
-        "trajectory_id": trajectory_id(n),
-        "scene_id": scene_id(&scene.name),
-        "start_position": xyz(start, y),
-        "start_rotation": quat_from_yaw(p.start_yaw_rad),
-        "info": {"geodesic_distance": p.geodesic_m},
-        "goals": [{"position": xyz(goal, y), "radius": GOAL_RADIUS_M}],
-        "instruction": instruction,
-        "reference_path": p.reference.iter().map(|&q| xyz(q, y)).collect::<Vec<_>>(),
-    })
-}
-
-fn vocab_json(vocab: &[String]) -> Value {
-    let index: serde_json::Map<String, Value> = vocab
-        .iter()
-        .enumerate()
-        .map(|(i, w)| (w.clone(), json!(i)))
-        .collect();
-    json!({
-        "word_list": vocab,
-        "word2idx_dict": index,
-        "itos": vocab,
-        "stoi": index,
-        "num_vocab": vocab.len(),
-        "UNK_INDEX": 1,
-        "PAD_INDEX": 0,
-    })
-}
-
-fn gt_json(p: &Planned, y: f64) -> Value {
-    let forward_steps = p.follow.locations.len() - 1;
-    json!({
-        "actions": p.follow.actions,
-        "locations": p.follow.locations.iter().map(|&q| xyz(q, y)).collect::<Vec<_>>(),
-        "forward_steps": forward_steps,
-    })
-}
-
-/// R2R's heading: clockwise from the scan's +Y seen from above, i.e. the negated Habitat yaw,
-/// in [0, 2pi) rounded like the released files.
-fn r2r_heading(yaw_rad: f64) -> f64 {
-    ((-yaw_rad).rem_euclid(std::f64::consts::TAU) * 1000.0).round() / 1000.0
-}
-
-fn fgr2r_json(p: &Planned, n: usize, scene: &Scene) -> Value {
-    let tokens: Vec<Vec<Vec<String>>> = p
-        .instructions
-        .iter()
-        .map(|i| i.subs.iter().map(|s| s.tokens.clone()).collect())
-        .collect();
-    let chunks: Vec<Vec<[usize; 2]>> = p
-        .instructions
-        .iter()
-        .map(|i| i.subs.iter().map(|s| [s.start + 1, s.end + 1]).collect())
-        .collect();
-    json!({
-        "distance": (p.geodesic_m * 100.0).round() / 100.0,
-        "scan": scene.name,
-        "path_id": trajectory_id(n),
-        "path": p.viewpoints,
-        "heading": r2r_heading(p.start_yaw_rad),
-        "instructions": p.instructions.iter().map(Instruction::text).collect::<Vec<_>>(),
-        "new_instructions": language::py_repr_nested(&tokens),
-        "chunk_view": chunks,
-    })
-}
-
-fn landmark_json(p: &Planned, n: usize, scene: &Scene) -> Value {
-    let own = &p.instructions[p.own];
-    json!({
-        "instruction_id": instruction_id(n),
-        "path_id": trajectory_id(n),
-        "scan": scene.name,
-        "path": p.viewpoints,
-        "heading": r2r_heading(p.start_yaw_rad),
-        "instruction": own.text().trim_end(),
-        "sub_instructions": own.subs.iter().map(|s| s.sentence()).collect::<Vec<_>>(),
-        "sub_paths": own.subs.iter().map(|s| p.viewpoints[s.start..=s.end].to_vec()).collect::<Vec<_>>(),
-    })
-}
-
-/// Writes the VLN-CE episode and GT files and the sub-instruction file.
-fn write_annotations(
-    layout: &BundleLayout,
-    opts: &SynthOptions,
-    planned: &[(usize, Planned)],
-    ctxs: &[SceneCtx],
-) -> Result<(), SynthError> {
-    let vocab = language::vocabulary();
-    let episodes: Vec<Value> = planned
-        .iter()
-        .map(|(n, p)| episode_json(p, *n, &ctxs[p.scene].scene, opts.dataset, &vocab))
-        .collect();
-    let root = match opts.dataset {
-        Dataset::R2r => json!({"episodes": episodes, "instruction_vocab": vocab_json(&vocab)}),
-        Dataset::Rxr => json!({"episodes": episodes}),
-    };
-    output::write_json_gz(&layout.episodes(&opts.split), &root)?;
-    let gt: serde_json::Map<String, Value> = planned
-        .iter()
-        .map(|(n, p)| (n.to_string(), gt_json(p, ctxs[p.scene].scene.floor_y)))
-        .collect();
-    output::write_json_gz(&layout.gt(&opts.split), &Value::Object(gt))?;
-    let sub: Vec<Value> = planned
-        .iter()
-        .map(|(n, p)| match opts.dataset {
-            Dataset::R2r => fgr2r_json(p, *n, &ctxs[p.scene].scene),
-            Dataset::Rxr => landmark_json(p, *n, &ctxs[p.scene].scene),
-        })
-        .collect();
-    output::write_json(&layout.subinstructions(opts.dataset, &opts.split), &sub)
-}
-
 pub(crate) fn write(out_dir: &Path, opts: &SynthOptions) -> Result<SynthReport, SynthError> {
     check_options(opts)?;
     let meta = meta_for(opts.dataset, opts.image_size);
     output::prepare_out_dir(out_dir)?;
     let layout = BundleLayout::new(out_dir);
-    let ctxs: Vec<SceneCtx> = (0..opts.scenes)
+    let ctxs: Vec<PreparedScene> = (0..opts.scenes)
         .into_par_iter()
         .map(|s| {
-            let name = scene_name(s);
+            let name = synth_scene_name(s);
             let scene = floorplan::generate(
                 &name,
                 opts.seed,
@@ -457,7 +230,7 @@ pub(crate) fn write(out_dir: &Path, opts: &SynthOptions) -> Result<SynthReport, 
             .map_err(|_| SynthError::TooManyObjects {
                 scene: name.clone(),
             })?;
-            Ok(SceneCtx::new(scene, &meta))
+            Ok(PreparedScene::new(scene, &meta))
         })
         .collect::<Result<_, SynthError>>()?;
     let endpoints: Vec<Vec<(u16, Vec<usize>)>> = ctxs.par_iter().map(endpoint_cells).collect();
@@ -475,18 +248,18 @@ pub(crate) fn write(out_dir: &Path, opts: &SynthOptions) -> Result<SynthReport, 
         .par_iter()
         .map(|&(s, k)| plan_episode(&ctxs[s], &endpoints[s], opts.seed, s, k, &motion))
         .collect();
+    // A planning failure (no suitable start and goal) costs that episode only; it is reported.
     let mut planned = Vec::with_capacity(results.len());
+    let mut unserved = Vec::new();
     for (&(s, k), r) in jobs.iter().zip(results) {
-        let p = r.map_err(|reason| SynthError::Planning {
-            scene: scene_name(s),
-            index: k,
-            reason,
-        })?;
-        planned.push((planned.len() + 1, p));
+        match r {
+            Ok(p) => planned.push((planned.len() + 1, p)),
+            Err(reason) => unserved.push((format!("{}#{k}", synth_scene_name(s)), reason)),
+        }
     }
 
     output::write_meta(&layout, &meta)?;
-    write_annotations(&layout, opts, &planned, &ctxs)?;
+    annotations::write_annotations(&layout, opts, &planned, &ctxs)?;
     for ctx in &ctxs {
         output::write_scene(&layout, &ctx.scene, &ctx.walkable)?;
     }
@@ -511,7 +284,7 @@ pub(crate) fn write(out_dir: &Path, opts: &SynthOptions) -> Result<SynthReport, 
         episodes_written: planned.len(),
         frames_written: frames.iter().sum(),
         scenes_written: ctxs.len(),
-        unserved: Vec::new(),
+        unserved,
     };
     let generator = json!({
         "mode": "procedural",
