@@ -13,8 +13,12 @@ use crate::rng::{key_of_str, KeyedRng, Purpose};
 use crate::scene::{IdsExhausted, Scene};
 
 pub(crate) const CELL_M: f64 = 0.05;
-/// Free space never comes closer than this to the grid border.
-const MARGIN_M: f64 = 4.0;
+/// Grid margin around the paths: more than a room reaches from its seed (4 m), so rooms and
+/// their outer walls fit inside the grid.
+const MARGIN_M: f64 = 4.5;
+/// Rooms stop this many cells short of the grid border whatever the margin, so the outer
+/// walls always close the scene (no ray may leave the grid).
+const BORDER_CELLS: usize = 4;
 const SEED_MERGE_M: f64 = 2.5;
 /// Corridor half-width range (the corridor is 1.2-1.6 m wide).
 const HALF_WIDTH_M: (f64, f64) = (0.6, 0.8);
@@ -94,8 +98,9 @@ fn room_rect(grid: &Grid, seed: [f64; 2], rng: &mut KeyedRng) -> CellRect {
     );
     let x0 = seed[0] - rng.range_f64(1.0, w - 1.0);
     let z0 = seed[1] - rng.range_f64(1.0, d - 1.0);
-    let to_cell =
-        |v: f64, o: f64, n: usize| (((v - o) / grid.cell_m).round().max(0.0) as usize).min(n);
+    let to_cell = |v: f64, o: f64, n: usize| {
+        (((v - o) / grid.cell_m).round().max(0.0) as usize).clamp(BORDER_CELLS, n - BORDER_CELLS)
+    };
     CellRect {
         i0: to_cell(x0, grid.origin_x, grid.nx),
         j0: to_cell(z0, grid.origin_z, grid.nz),

@@ -157,13 +157,22 @@ fn turn_word(delta_rad: f64) -> Option<&'static str> {
 }
 
 /// Furniture nearest to the path between arc lengths [s0, s1], within `reach_m`.
-fn object_beside(facts: &PathFacts, s0: f64, s1: f64, reach_m: f64) -> Option<String> {
+/// Items of category `unlike` are skipped, so a path never "passes" the kind of object it
+/// stops at.
+fn object_beside(
+    facts: &PathFacts,
+    s0: f64,
+    s1: f64,
+    reach_m: f64,
+    unlike: Option<&str>,
+) -> Option<String> {
     let samples: Vec<[f64; 2]> = (0..=20)
         .map(|k| path::point_at(facts.path, s0 + (s1 - s0) * f64::from(k) / 20.0))
         .collect();
     facts
         .furniture
         .iter()
+        .filter(|(cat, _, _)| Some(cat.as_str()) != unlike)
         .map(|(cat, _, c)| {
             (
                 samples
@@ -217,7 +226,7 @@ fn plan_steps(facts: &PathFacts) -> Vec<(Step, usize, usize)> {
         // One region only (never for synthetic episodes, whose ends lie in different rooms).
         let mid = last / 2;
         let s = facts.ref_s;
-        let pass = object_beside(facts, s[0], s[mid], 1.5).map_or(
+        let pass = object_beside(facts, s[0], s[mid], 1.5, stop_object.as_deref()).map_or(
             Step::Through {
                 regions: vec![goal_region.clone()],
             },
@@ -250,7 +259,13 @@ fn plan_steps(facts: &PathFacts) -> Vec<(Step, usize, usize)> {
             let turn = turn_word(turn_at(facts.path, facts.ref_s[*start]));
             let step = match (
                 turn,
-                object_beside(facts, facts.ref_s[*start], facts.ref_s[end], 1.2),
+                object_beside(
+                    facts,
+                    facts.ref_s[*start],
+                    facts.ref_s[end],
+                    1.2,
+                    stop_object.as_deref(),
+                ),
             ) {
                 (None, Some(object)) => Step::Pass { object },
                 _ => Step::Enter {

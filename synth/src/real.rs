@@ -13,7 +13,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use cofls_bundle::layout::scene_name;
-use cofls_bundle::meta::Dataset;
+use cofls_bundle::meta::{BundleMeta, Dataset};
 use cofls_bundle::vlnce::{read_episode_file, read_gt_file, EpisodeRecord, GtFile};
 use cofls_bundle::BundleLayout;
 use rayon::prelude::*;
@@ -109,6 +109,12 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// Checks an episode's ground truth and floor; Ok(served) or the reason it is not served.
 fn classify(ep: &EpisodeRecord, gt: &GtFile, turn_rad: f64) -> Result<Served, String> {
+    if ep.episode_id.is_empty()
+        || ep.episode_id.contains(['/', '\\'])
+        || ep.episode_id.starts_with('.')
+    {
+        return Err("the episode id cannot name a replay file".into());
+    }
     let entry = match gt.get(&ep.episode_id) {
         None => return Err("no ground-truth entry for this episode".into()),
         Some(Err(m)) => return Err(format!("ground-truth entry unusable: {m}")),
@@ -234,6 +240,67 @@ fn carve_input(episodes: &[&Served]) -> CarveInput {
     input
 }
 
+/// One scene per scan with a served episode, in order of the scan's first served episode.
+fn carve_scans(
+    served: &[Served],
+    seed: u64,
+    meta: &BundleMeta,
+) -> Result<(Vec<String>, Vec<PreparedScene>), SynthError> {
+    let mut scans: Vec<String> = Vec::new();
+    for s in served {
+        if !scans.contains(&s.scan) {
+            scans.push(s.scan.clone());
+        }
+    }
+    let scenes = scans
+        .par_iter()
+        .map(|scan| {
+            let eps: Vec<&Served> = served.iter().filter(|s| &s.scan == scan).collect();
+            let floor_y = eps.first().map_or(0.0, |e| e.floor_y);
+            let scene = carve::carve(scan, floor_y, &carve_input(&eps), seed, meta.agent.height_m)
+                .map_err(|_| SynthError::TooManyObjects {
+                    scene: scan.clone(),
+                })?;
+            Ok(PreparedScene::new(scene, meta))
+        })
+        .collect::<Result<_, SynthError>>()?;
+    Ok((scans, scenes))
+}
+
+/// The served episodes whose every pose is walkable in their carved scene. By construction
+/// all are, but an episode that is not goes to `unserved` rather than into a broken replay.
+fn on_navmesh<'a>(
+    served: &'a [Served],
+    scans: &[String],
+    scenes: &'a [PreparedScene],
+    unserved: &mut Vec<(String, String)>,
+) -> Vec<(&'a Served, &'a PreparedScene)> {
+    let mut out = Vec::new();
+    for s in served {
+        let Some(scene) = scans.iter().position(|x| x == &s.scan).map(|k| &scenes[k]) else {
+            continue;
+        };
+        if s.poses
+            .iter()
+            .all(|p| scene.walkable_at(p.position[0], p.position[2]))
+        {
+            out.push((s, scene));
+        } else {
+            unserved.push((
+                s.id.clone(),
+                "a GT location is not walkable in the carved scene".into(),
+            ));
+        }
+    }
+    out
+}
+
+/// A found input's path relative to the searched directory, for the report (so the report
+/// does not depend on where the inputs live).
+fn relative(path: &Path, dir: &Path) -> String {
+    path.strip_prefix(dir).unwrap_or(path).display().to_string()
+}
+
 pub(crate) fn write(out_dir: &Path, opts: &FromEpisodesOptions) -> Result<SynthReport, SynthError> {
     check_split(&opts.split)?;
     let inputs = find_inputs(&opts.episodes_dir, &opts.split)?;
@@ -277,57 +344,15 @@ pub(crate) fn write(out_dir: &Path, opts: &FromEpisodesOptions) -> Result<SynthR
         &layout.subinstructions(Dataset::R2r, &opts.split),
     )?;
 
-    // Scans in order of their first served episode.
-    let mut scans: Vec<String> = Vec::new();
-    for s in &served {
-        if !scans.contains(&s.scan) {
-            scans.push(s.scan.clone());
-        }
-    }
-    let ctxs: Vec<PreparedScene> = scans
-        .par_iter()
-        .map(|scan| {
-            let eps: Vec<&Served> = served.iter().filter(|s| &s.scan == scan).collect();
-            let floor_y = eps.first().map_or(0.0, |e| e.floor_y);
-            let scene = carve::carve(
-                scan,
-                floor_y,
-                &carve_input(&eps),
-                opts.seed,
-                meta.agent.height_m,
-            )
-            .map_err(|_| SynthError::TooManyObjects {
-                scene: scan.clone(),
-            })?;
-            Ok(PreparedScene::new(scene, &meta))
-        })
-        .collect::<Result<_, SynthError>>()?;
-
-    // Every pose must be on the carved navmesh; by construction it is, but never assume.
-    let mut replayed: Vec<(&Served, &PreparedScene)> = Vec::new();
-    for s in &served {
-        let Some(ctx) = scans.iter().position(|x| x == &s.scan).map(|k| &ctxs[k]) else {
-            continue;
-        };
-        if s.poses
-            .iter()
-            .all(|p| ctx.walkable_at(p.position[0], p.position[2]))
-        {
-            replayed.push((s, ctx));
-        } else {
-            unserved.push((
-                s.id.clone(),
-                "a GT location is not walkable in the carved scene".into(),
-            ));
-        }
-    }
+    let (scans, ctxs) = carve_scans(&served, opts.seed, &meta)?;
+    let replayed = on_navmesh(&served, &scans, &ctxs, &mut unserved);
     for ctx in &ctxs {
         output::write_scene(&layout, &ctx.scene, &ctx.walkable)?;
     }
     let cam = Camera::from_meta(&meta);
     let frames: Vec<usize> = replayed
         .par_iter()
-        .map(|(s, ctx)| {
+        .map(|&(s, ctx)| {
             output::write_replay(
                 &layout,
                 &opts.split,
@@ -351,9 +376,9 @@ pub(crate) fn write(out_dir: &Path, opts: &FromEpisodesOptions) -> Result<SynthR
         "split": opts.split,
         "limit": opts.limit,
         "inputs": {
-            "episodes": inputs.episodes.display().to_string(),
-            "gt": inputs.gt.display().to_string(),
-            "fgr2r": inputs.fgr2r.display().to_string(),
+            "episodes": relative(&inputs.episodes, &opts.episodes_dir),
+            "gt": relative(&inputs.gt, &opts.episodes_dir),
+            "fgr2r": relative(&inputs.fgr2r, &opts.episodes_dir),
         },
     });
     output::write_report(out_dir, &report, generator)?;

@@ -91,6 +91,18 @@ fn serves_single_floor_episodes_and_reports_the_multi_floor_ones() {
             r.episode.episode_id
         );
         frames += r.rows.len();
+        for row in &r.rows {
+            let sem = cofls_bundle::images::decode_gray16(&row.semantic, 224, 224).unwrap();
+            let depth = cofls_bundle::images::decode_gray16(&row.depth, 224, 224).unwrap();
+            assert!(
+                sem.data.iter().all(|&s| s != 0),
+                "every pixel sees an object"
+            );
+            assert!(
+                depth.data.iter().all(|&d| d > 0 && d <= 10_000),
+                "every pixel has a depth"
+            );
+        }
         // The scene floor is at the episode's height, so the agent stands on it.
         let sem = &back.semantics[&r.scene];
         let floor_y = sem
