@@ -440,14 +440,6 @@ pub(crate) struct RoomArea<'a> {
     pub free_anchors: &'a [(usize, usize)],
 }
 
-/// A placed item: its object id and footprint.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct Placed {
-    pub id: u16,
-    pub rect: CellRect,
-    pub blocking: bool,
-}
-
 fn cells_m(scene: &Scene, m: f64) -> usize {
     ((m / scene.grid.cell_m).round() as usize).max(1)
 }
@@ -630,7 +622,7 @@ fn candidate(
 
 /// Furnishes one room from its catalogue. `accept` is asked after each floor-standing
 /// (blocking) item is placed and may veto it (e.g. when it cuts the walkable network), in
-/// which case the item is taken out again. Returns the items that stayed.
+/// which case the item is taken out again and another spot is tried.
 pub(crate) fn furnish_room(
     scene: &mut Scene,
     category: &str,
@@ -639,9 +631,8 @@ pub(crate) fn furnish_room(
     rng: &mut KeyedRng,
     accept: &mut dyn FnMut(&Scene) -> bool,
     agent_height_m: f64,
-) -> Result<Vec<Placed>, IdsExhausted> {
+) -> Result<(), IdsExhausted> {
     const ATTEMPTS: usize = 40;
-    let mut placed = Vec::new();
     let mut table: Option<CellRect> = None;
     for spec in catalogue(category) {
         let count = rng.range_usize(spec.count.0, spec.count.1);
@@ -651,23 +642,18 @@ pub(crate) fn furnish_room(
                 let Some((rect, extent)) = candidate(scene, spec, rng, area, &walls, table) else {
                     continue;
                 };
-                let saved: Vec<_> = rect.cells().map(|(i, j)| *scene.grid.cell(i, j)).collect();
-                let id = scene.add_furniture(spec.category, area.region, rect, extent)?;
+                scene.add_furniture(spec.category, area.region, rect, extent)?;
                 let blocking = extent[0] < agent_height_m;
                 if blocking && !accept(scene) {
-                    for ((i, j), c) in rect.cells().zip(saved) {
-                        *scene.grid.cell_mut(i, j) = c;
-                    }
-                    scene.objects.pop();
+                    scene.remove_last_furniture(rect);
                     continue;
                 }
                 if spec.category == "table" {
                     table = Some(rect);
                 }
-                placed.push(Placed { id, rect, blocking });
                 break;
             }
         }
     }
-    Ok(placed)
+    Ok(())
 }

@@ -151,6 +151,22 @@ impl Scene {
         Ok(id)
     }
 
+    /// Takes out the furniture added last, over `rect` (placed only on empty cells, so the
+    /// cells become empty again).
+    pub(crate) fn remove_last_furniture(&mut self, rect: CellRect) {
+        if self
+            .objects
+            .last()
+            .is_some_and(|o| o.kind == ObjectKind::Furniture)
+        {
+            self.objects.pop();
+            for (i, j) in rect.cells() {
+                let c = self.grid.cell_mut(i, j);
+                (c.solid, c.bottom_m, c.top_m) = (0, 0.0, 0.0);
+            }
+        }
+    }
+
     /// Makes cell (i, j) a wall of its region from `bottom_m` to the ceiling.
     pub(crate) fn set_wall(&mut self, i: usize, j: usize, bottom_m: f64) {
         let region = self.grid.cell(i, j).region;
