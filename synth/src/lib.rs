@@ -100,8 +100,10 @@ pub struct FromEpisodesOptions {
     /// `FGR2R_<split>.json` (each must occur once).
     pub episodes_dir: PathBuf,
     pub split: String,
-    /// Stop after this many episodes are served (None: all).
+    /// Stop after this many episodes are served (None: all). Episodes after that point are
+    /// not examined, so they are not listed as unserved either.
     pub limit: Option<usize>,
+    /// Keys the carved rooms and furniture.
     pub seed: u64,
 }
 
@@ -111,7 +113,9 @@ pub struct SynthReport {
     pub episodes_written: usize,
     pub frames_written: usize,
     pub scenes_written: usize,
-    /// Episodes examined but not replayed: (episode id, reason).
+    /// Episodes examined but not replayed: (episode id, reason). For a synthetic bundle, an
+    /// episode that could not be planned (no start and goal in different rooms at a suitable
+    /// distance) appears as `<scene>#<index within the scene>`; normally there are none.
     pub unserved: Vec<(String, String)>,
 }
 

@@ -54,10 +54,28 @@ fn default_bundle_reads_back_and_replays_consistently() {
         let mesh = &back.navmeshes[&r.scene];
         let worst = common::check_replay(r, &back.meta, mesh);
         assert!(worst < 1e-3);
-        // No sliding in synthetic scenes: every location is one exact 0.25 m step from the last.
-        for w in r.gt.locations.windows(2) {
-            let d = ((w[1][0] - w[0][0]).powi(2) + (w[1][2] - w[0][2]).powi(2)).sqrt();
-            assert!((d - 0.25).abs() < 1e-9);
+        // No sliding in synthetic scenes: integrating the actions blindly from the start pose
+        // (0.25 m along (-sin yaw, -cos yaw), 15 degree turns) reproduces every location.
+        let (mut p, mut yaw, mut k) = (
+            r.episode.start_position,
+            common::yaw_of(r.episode.start_rotation),
+            1,
+        );
+        for &a in &r.gt.actions {
+            match a {
+                1 => {
+                    p = [p[0] - 0.25 * yaw.sin(), p[1], p[2] - 0.25 * yaw.cos()];
+                    let logged = r.gt.locations[k];
+                    assert!(
+                        (0..3).all(|c| (p[c] - logged[c]).abs() < 1e-6),
+                        "location {k}: {p:?} vs {logged:?}"
+                    );
+                    k += 1;
+                }
+                2 => yaw += 15f64.to_radians(),
+                3 => yaw -= 15f64.to_radians(),
+                _ => {}
+            }
         }
         let ep = &r.episode;
         assert_eq!(ep.scene_id, format!("synth/{0}/{0}.glb", r.scene));
