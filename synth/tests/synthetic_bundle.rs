@@ -5,8 +5,7 @@
 mod common;
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::PathBuf;
-use std::sync::OnceLock;
+use std::path::Path;
 
 use cofls_bundle::images::decode_gray16;
 use cofls_bundle::subinstr::{normalize_text, read_fgr2r, read_landmark_rxr};
@@ -16,19 +15,22 @@ use cofls_synth::{
 };
 use common::{read_back, regions_at, temp_dir, ReadBack};
 
-fn default_bundle() -> &'static (PathBuf, SynthReport, ReadBack) {
-    static BUNDLE: OnceLock<(PathBuf, SynthReport, ReadBack)> = OnceLock::new();
-    BUNDLE.get_or_init(|| {
-        let dir = temp_dir("default");
-        let report = write_synthetic_bundle(&dir, &SynthOptions::default()).unwrap();
-        let back = read_back(&dir, "train");
-        (dir, report, back)
-    })
+/// The default bundle is generated once and every check below runs on it; the directory is
+/// removed afterwards (checks panic on failure, leaving it for inspection).
+#[test]
+fn default_bundle() {
+    let dir = temp_dir("default");
+    let report = write_synthetic_bundle(&dir, &SynthOptions::default()).unwrap();
+    let back = read_back(&dir, "train");
+    reads_back_and_replays_consistently(&dir, &report, &back);
+    annotations_match_the_episodes(&dir, &back);
+    shows_furniture_and_other_rooms(&back);
+    floor_pixels_carry_the_floor_id_at_the_floor_depth(&back);
+    std::fs::remove_dir_all(dir).unwrap();
 }
 
-#[test]
-fn default_bundle_reads_back_and_replays_consistently() {
-    let (dir, report, back) = default_bundle();
+/// Counts, metadata, replay consistency, start/goal rooms, navmesh soup, semantics.
+fn reads_back_and_replays_consistently(dir: &Path, report: &SynthReport, back: &ReadBack) {
     assert_eq!((report.scenes_written, report.episodes_written), (3, 18));
     assert!(report.unserved.is_empty());
     assert!(
@@ -161,9 +163,8 @@ fn default_bundle_reads_back_and_replays_consistently() {
     assert_eq!(report_json["frames_written"], report.frames_written);
 }
 
-#[test]
-fn default_bundle_annotations_match_the_episodes() {
-    let (dir, _, back) = default_bundle();
+/// FG-R2R paths, chunks and texts agree with the episodes; the vocabulary covers every token.
+fn annotations_match_the_episodes(dir: &Path, back: &ReadBack) {
     let layout = BundleLayout::new(dir);
     let fg = read_fgr2r(&layout.subinstructions(Dataset::R2r, "train")).unwrap();
     let raw: serde_json::Value = serde_json::from_slice(
@@ -266,9 +267,9 @@ fn default_bundle_annotations_match_the_episodes() {
     );
 }
 
-#[test]
-fn default_bundle_shows_furniture_and_other_rooms() {
-    let (_, _, back) = default_bundle();
+/// What downstream instruction expansion needs to see: allow-list furniture with >= 150
+/// pixels, and other rooms than the agent's with >= 1000 pixels in many frames.
+fn shows_furniture_and_other_rooms(back: &ReadBack) {
     let mut best_per_category: BTreeMap<String, u32> = BTreeMap::new();
     let (mut frames, mut frames_with_other_region) = (0usize, 0usize);
     for r in &back.replayed {
@@ -314,9 +315,9 @@ fn default_bundle_shows_furniture_and_other_rooms() {
     );
 }
 
-#[test]
-fn default_bundle_floor_pixels_carry_the_floor_id_at_the_floor_depth() {
-    let (_, _, back) = default_bundle();
+/// Where the bottom-centre pixel's depth is the floor's, its id is the floor of the room
+/// under the hit point.
+fn floor_pixels_carry_the_floor_id_at_the_floor_depth(back: &ReadBack) {
     let (w, h) = (224.0f64, 224.0f64);
     let f = (w / 2.0) / (45f64.to_radians()).tan();
     // Bottom-centre pixel (u = 112, v = 223).
