@@ -32,11 +32,10 @@ pub enum ReasonCode {
     InsufficientLocalBevSupport,
     CandidateNoNavigableGoal,
     CandidateGoalUnreachable,
-    SlotsUnfilled,
 }
 
 impl ReasonCode {
-    pub const ALL: [ReasonCode; 26] = [
+    pub const ALL: [ReasonCode; 25] = [
         Self::BundleInvalid,
         Self::EpisodesFileUnreadable,
         Self::GtFileUnreadable,
@@ -62,7 +61,6 @@ impl ReasonCode {
         Self::InsufficientLocalBevSupport,
         Self::CandidateNoNavigableGoal,
         Self::CandidateGoalUnreachable,
-        Self::SlotsUnfilled,
     ];
 
     pub fn as_str(self) -> &'static str {
@@ -92,7 +90,6 @@ impl ReasonCode {
             Self::InsufficientLocalBevSupport => "insufficient_local_bev_support",
             Self::CandidateNoNavigableGoal => "candidate_no_navigable_goal",
             Self::CandidateGoalUnreachable => "candidate_goal_unreachable",
-            Self::SlotsUnfilled => "slots_unfilled",
         }
     }
 

@@ -45,7 +45,14 @@ fn kind(info: &png::OutputInfo) -> String {
 pub fn decode_rgb8(bytes: &[u8], w: u32, h: u32) -> Result<Image<u8>, ImageError> {
     let (info, buf) = decode_raw(bytes)?;
     if info.color_type != png::ColorType::Rgb || info.bit_depth != png::BitDepth::Eight || info.width != w || info.height != h {
-        return Err(ImageError::Shape { got_w: info.width, got_h: info.height, got_kind: kind(&info), want_w: w, want_h: h, want_kind: "Rgb/8-bit" });
+        return Err(ImageError::Shape {
+            got_w: info.width,
+            got_h: info.height,
+            got_kind: kind(&info),
+            want_w: w,
+            want_h: h,
+            want_kind: "Rgb/8-bit",
+        });
     }
     Ok(Image { width: w, height: h, channels: 3, data: buf })
 }
@@ -54,7 +61,14 @@ pub fn decode_rgb8(bytes: &[u8], w: u32, h: u32) -> Result<Image<u8>, ImageError
 pub fn decode_gray16(bytes: &[u8], w: u32, h: u32) -> Result<Image<u16>, ImageError> {
     let (info, buf) = decode_raw(bytes)?;
     if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Sixteen || info.width != w || info.height != h {
-        return Err(ImageError::Shape { got_w: info.width, got_h: info.height, got_kind: kind(&info), want_w: w, want_h: h, want_kind: "Grayscale/16-bit" });
+        return Err(ImageError::Shape {
+            got_w: info.width,
+            got_h: info.height,
+            got_kind: kind(&info),
+            want_w: w,
+            want_h: h,
+            want_kind: "Grayscale/16-bit",
+        });
     }
     let data = buf.chunks_exact(2).map(|b| u16::from_be_bytes([b[0], b[1]])).collect();
     Ok(Image { width: w, height: h, channels: 1, data })

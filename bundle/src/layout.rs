@@ -52,8 +52,7 @@ impl BundleLayout {
             .map_err(|e| BundleError::new(ReasonCode::BundleInvalid, format!("cannot read bundle.json ({e})"), &path))?;
         let meta: BundleMeta = serde_json::from_slice(&bytes)
             .map_err(|e| BundleError::new(ReasonCode::BundleInvalid, format!("malformed bundle.json ({e})"), &path))?;
-        meta.validate()
-            .map_err(|m| BundleError::new(ReasonCode::BundleInvalid, m, &path))?;
+        meta.validate().map_err(|m| BundleError::new(ReasonCode::BundleInvalid, m, &path))?;
         Ok(meta)
     }
 

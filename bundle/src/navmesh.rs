@@ -30,11 +30,8 @@ impl NavMesh {
             });
             remap.push(id);
         }
-        let triangles = indices
-            .iter()
-            .map(|t| t.map(|i| remap[i as usize]))
-            .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
-            .collect();
+        let triangles =
+            indices.iter().map(|t| t.map(|i| remap[i as usize])).filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]).collect();
         Self { vertices, triangles }
     }
 
@@ -71,8 +68,8 @@ impl NavMesh {
 /// Reads and welds a navmesh OBJ. An unreadable file and a file without triangles are errors
 /// with distinct reasons; non-finite coordinates are unreadable.
 pub fn read_navmesh(path: &Path) -> Result<NavMesh, BundleError> {
-    let bytes = std::fs::read(path)
-        .map_err(|e| BundleError::new(ReasonCode::NavmeshUnreadable, format!("cannot read navmesh ({e})"), path))?;
+    let bytes =
+        std::fs::read(path).map_err(|e| BundleError::new(ReasonCode::NavmeshUnreadable, format!("cannot read navmesh ({e})"), path))?;
     parse_navmesh(&bytes).map_err(|(reason, msg)| BundleError::new(reason, msg, path))
 }
 

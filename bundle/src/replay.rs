@@ -18,8 +18,7 @@ pub fn read_replay(path: &Path) -> Result<Vec<ReplayRow>, BundleError> {
     };
     let batch = decode_parquet(bytes)
         .map_err(|e| BundleError::new(ReasonCode::ReplayUnreadable, format!("not a readable Parquet file ({e})"), path))?;
-    replay_from_batch(&batch)
-        .map_err(|e| BundleError::new(ReasonCode::ReplayUnreadable, format!("replay columns are wrong ({e})"), path))
+    replay_from_batch(&batch).map_err(|e| BundleError::new(ReasonCode::ReplayUnreadable, format!("replay columns are wrong ({e})"), path))
 }
 
 /// Encodes a replay file (for `cofls synth` and test corpora).

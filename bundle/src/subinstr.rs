@@ -54,9 +54,9 @@ fn read_json(path: &Path) -> Result<Value, BundleError> {
 /// Reads an FG-R2R file: a list of paths keyed here by `path_id`.
 pub fn read_fgr2r(path: &Path) -> Result<SubinstructionFile, BundleError> {
     let root = read_json(path)?;
-    let list = root.as_array().ok_or_else(|| {
-        BundleError::new(ReasonCode::SubinstructionsFileUnreadable, "top level is not a list of paths", path)
-    })?;
+    let list = root
+        .as_array()
+        .ok_or_else(|| BundleError::new(ReasonCode::SubinstructionsFileUnreadable, "top level is not a list of paths", path))?;
     let mut out = BTreeMap::new();
     for entry in list {
         let Some(path_id) = entry.get("path_id").and_then(id_string) else { continue };
@@ -118,9 +118,9 @@ fn check_ordered(subs: &[SubInstruction]) -> Result<(), String> {
 /// `path`, `sub_paths` (viewpoint lists) and `sub_instructions`.
 pub fn read_landmark_rxr(path: &Path) -> Result<SubinstructionFile, BundleError> {
     let root = read_json(path)?;
-    let list = root.as_array().ok_or_else(|| {
-        BundleError::new(ReasonCode::SubinstructionsFileUnreadable, "top level is not a list of instructions", path)
-    })?;
+    let list = root
+        .as_array()
+        .ok_or_else(|| BundleError::new(ReasonCode::SubinstructionsFileUnreadable, "top level is not a list of instructions", path))?;
     let mut out = BTreeMap::new();
     for entry in list {
         let Some(id) = entry.get("instruction_id").and_then(id_string) else { continue };
@@ -130,15 +130,19 @@ pub fn read_landmark_rxr(path: &Path) -> Result<SubinstructionFile, BundleError>
 }
 
 fn parse_landmark_entry(entry: &Value) -> Result<AnnotatedPath, String> {
-    let vps: Vec<String> = serde_json::from_value(entry.get("path").cloned().unwrap_or(Value::Null))
-        .map_err(|_| "\"path\" is not a list of viewpoint ids")?;
+    let vps: Vec<String> =
+        serde_json::from_value(entry.get("path").cloned().unwrap_or(Value::Null)).map_err(|_| "\"path\" is not a list of viewpoint ids")?;
     let sub_paths: Vec<Vec<String>> = serde_json::from_value(entry.get("sub_paths").cloned().unwrap_or(Value::Null))
         .map_err(|_| "\"sub_paths\" is not a list of viewpoint lists")?;
     let sub_texts: Vec<String> = serde_json::from_value(entry.get("sub_instructions").cloned().unwrap_or(Value::Null))
         .map_err(|_| "\"sub_instructions\" is not a list of strings")?;
     let text = entry.get("instruction").and_then(Value::as_str).unwrap_or_default().to_string();
     let subs = landmark_subs(&vps, &sub_paths, &sub_texts);
-    Ok(AnnotatedPath { entry_hash: hash_json("landmark-rxr", entry), path_len: vps.len(), instructions: vec![AnnotatedInstruction { text, subs }] })
+    Ok(AnnotatedPath {
+        entry_hash: hash_json("landmark-rxr", entry),
+        path_len: vps.len(),
+        instructions: vec![AnnotatedInstruction { text, subs }],
+    })
 }
 
 /// Locates each sub-path as a contiguous run of the path, searching forward from the previous
@@ -154,7 +158,11 @@ fn landmark_subs(vps: &[String], sub_paths: &[Vec<String>], texts: &[String]) ->
         let start = (from..vps.len())
             .find(|&i| &vps[i] == first && vps[i..].starts_with(sp))
             .ok_or_else(|| format!("sub_path starting at {first} is not a run of the path"))?;
-        subs.push(SubInstruction { text: text.split_whitespace().collect::<Vec<_>>().join(" "), start_vp: start, end_vp: start + sp.len() - 1 });
+        subs.push(SubInstruction {
+            text: text.split_whitespace().collect::<Vec<_>>().join(" "),
+            start_vp: start,
+            end_vp: start + sp.len() - 1,
+        });
         from = start;
     }
     check_ordered(&subs)?;

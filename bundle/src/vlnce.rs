@@ -96,20 +96,13 @@ pub fn read_episode_file(path: &Path) -> Result<EpisodeFile, BundleError> {
 
 /// Parses the JSON of an episode file; `Err` only when the file as a whole is unusable.
 pub fn parse_episode_file(root: &Value) -> Result<EpisodeFile, String> {
-    let entries = root
-        .get("episodes")
-        .and_then(Value::as_array)
-        .ok_or_else(|| "no \"episodes\" array at the top level".to_string())?;
+    let entries = root.get("episodes").and_then(Value::as_array).ok_or_else(|| "no \"episodes\" array at the top level".to_string())?;
     let mut episodes = Vec::with_capacity(entries.len());
     let mut bad_entries = Vec::new();
     for (index, entry) in entries.iter().enumerate() {
         match parse_episode(entry) {
             Ok(ep) => episodes.push(ep),
-            Err(message) => bad_entries.push(BadEntry {
-                index,
-                episode_id: entry.get("episode_id").and_then(id_string),
-                message,
-            }),
+            Err(message) => bad_entries.push(BadEntry { index, episode_id: entry.get("episode_id").and_then(id_string), message }),
         }
     }
     Ok(EpisodeFile { episodes, bad_entries })
@@ -129,18 +122,15 @@ fn parse_episode(entry: &Value) -> Result<EpisodeRecord, String> {
     let trajectory_id = id_string(field(entry, "trajectory_id")?).ok_or("trajectory_id is neither an int nor a string")?;
     let scene_id = field(entry, "scene_id")?.as_str().ok_or("scene_id is not a string")?.to_string();
     let start_position = vec3(field(entry, "start_position")?, "start_position")?;
-    let start_rotation: [f64; 4] = serde_json::from_value(field(entry, "start_rotation")?.clone())
-        .map_err(|_| "start_rotation is not 4 numbers")?;
+    let start_rotation: [f64; 4] =
+        serde_json::from_value(field(entry, "start_rotation")?.clone()).map_err(|_| "start_rotation is not 4 numbers")?;
     let geodesic_distance = entry.get("info").and_then(|i| i.get("geodesic_distance")).and_then(Value::as_f64);
     let goals: Vec<Goal> = match entry.get("goals") {
         Some(g) => serde_json::from_value(g.clone()).map_err(|e| format!("goals: {e}"))?,
         None => Vec::new(),
     };
     let instruction = field(entry, "instruction")?;
-    let instruction_text = field(instruction, "instruction_text")?
-        .as_str()
-        .ok_or("instruction_text is not a string")?
-        .to_string();
+    let instruction_text = field(instruction, "instruction_text")?.as_str().ok_or("instruction_text is not a string")?.to_string();
     let instruction_id = instruction.get("instruction_id").and_then(id_string);
     let language = instruction.get("language").and_then(Value::as_str).map(str::to_string);
     let reference_path = field(entry, "reference_path")?
@@ -206,7 +196,7 @@ mod tests {
     fn episode(id: Value) -> Value {
         json!({
             "episode_id": id, "trajectory_id": 4, "scene_id": "mp3d/abc/abc.glb",
-            "start_position": [1.0, 0.0, 2.0], "start_rotation": [0, 0.7071, 0, 0.7071],
+            "start_position": [1.0, 0.0, 2.0], "start_rotation": [0, 0.6, 0, 0.8],
             "info": {"geodesic_distance": 3.5}, "goals": [{"position": [3.0, 0.0, 2.0], "radius": 3.0}],
             "instruction": {"instruction_text": "Go. ", "instruction_tokens": [1, 2]},
             "reference_path": [[1.0, 0.0, 2.0], [3.0, 0.0, 2.0]]

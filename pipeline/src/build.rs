@@ -56,6 +56,8 @@ pub struct BuildReport {
     pub counts: serde_json::Value,
     pub manifest_written: bool,
     pub part: Option<(u32, u32)>,
+    /// Peak resident memory of the build process.
+    pub peak_rss_bytes: Option<u64>,
 }
 
 impl BuildReport {
@@ -73,13 +75,21 @@ impl BuildReport {
     }
 }
 
+/// The entry and decision of every stage of one shard, in DAG order.
+type ShardDone = Vec<(Arc<StageShardEntry>, Decision)>;
+
 /// The per-stage config hashes of a config.
 pub fn config_hashes(config: &ResolvedConfig) -> BTreeMap<&'static str, Digest> {
     STAGES.iter().map(|s| (s.name, config_hash(s.name, &(s.config)(config.get())))).collect()
 }
 
 /// Prepares a run: the bundle index, the shard plan and the context.
-pub fn prepare(bundle: &Path, out: &OutputLayout, config: ResolvedConfig, cache_name: &str) -> Result<(RunContext, Vec<Shard>), PipelineError> {
+pub fn prepare(
+    bundle: &Path,
+    out: &OutputLayout,
+    config: ResolvedConfig,
+    cache_name: &str,
+) -> Result<(RunContext, Vec<Shard>), PipelineError> {
     let cache = StatCache::load(out.private_dir().join(cache_name));
     let index = BundleIndex::open(bundle, &cache)?;
     let shards = plan_shards(&index, config.get().pipeline.episodes_per_shard);
@@ -99,7 +109,12 @@ fn acquire_lock(out: &OutputLayout, part: Option<(u32, u32)>) -> Result<std::fs:
     let dir = out.private_dir();
     std::fs::create_dir_all(&dir).map_err(|e| PipelineError::io_err(e, "cannot create", &dir))?;
     let path = dir.join(lock_name(part));
-    let f = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&path).map_err(|e| PipelineError::io_err(e, "cannot open lock", &path))?;
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(|e| PipelineError::io_err(e, "cannot open lock", &path))?;
     f.try_lock().map_err(|_| PipelineError::io("another cofls build is running on this output directory", &path))?;
     Ok(f)
 }
@@ -123,7 +138,7 @@ fn build_in_pool(opts: &BuildOptions) -> Result<BuildReport, PipelineError> {
     remove_stale_tmp(&out.root, &own);
     let hashes = config_hashes(&run.config);
     let progress = Progress::new(opts.progress, (selected.len() * STAGES.len()) as u64);
-    let results: Vec<Result<Vec<(Arc<StageShardEntry>, Decision)>, PipelineError>> =
+    let results: Vec<Result<ShardDone, PipelineError>> =
         selected.par_iter().map(|shard| process_shard(&run, shard, &previous, &hashes, &progress)).collect();
     progress.finish();
     let mut done: Vec<(Arc<StageShardEntry>, Decision)> = Vec::new();
@@ -148,6 +163,7 @@ fn build_in_pool(opts: &BuildOptions) -> Result<BuildReport, PipelineError> {
             finish_full_build(&out, &manifest);
         }
     }
+    report.peak_rss_bytes = crate::bench::peak_rss_bytes();
     write_report(&out, &report);
     Ok(report)
 }
@@ -272,7 +288,7 @@ fn process_shard(
     previous: &BTreeMap<(String, u32), StageShardEntry>,
     hashes: &BTreeMap<&'static str, Digest>,
     progress: &Progress,
-) -> Result<Vec<(Arc<StageShardEntry>, Decision)>, PipelineError> {
+) -> Result<ShardDone, PipelineError> {
     let mut work = ShardWork::new(run, shard);
     let mut out = Vec::new();
     for def in &STAGES {
@@ -307,14 +323,20 @@ fn write_outputs(
     let mut files = BTreeMap::new();
     let created_by = cofls_schemas::created_by();
     for t in output.tables {
-        let bytes = encode_parquet(&t.batch, &created_by, run.write)
-            .map_err(|e| PipelineError::Table { table: t.table.clone(), shard: shard.index, message: e.to_string() })?;
+        let bytes = encode_parquet(&t.batch, &created_by, run.write).map_err(|e| PipelineError::Table {
+            table: t.table.clone(),
+            shard: shard.index,
+            message: e.to_string(),
+        })?;
         let rel = OutputLayout::data_rel(&t.table, shard.index);
         let path = run.out.abs(&rel);
         write_atomic(&path, &bytes)?;
         let digest = Digest::of_bytes(&bytes);
         run.stat_cache.record_written(&path, digest);
-        files.insert(t.table.clone(), OutputFile { file: rel, rows: t.batch.num_rows() as u64, bytes: bytes.len() as u64, blake3: digest.to_hex() });
+        files.insert(
+            t.table.clone(),
+            OutputFile { file: rel, rows: t.batch.num_rows() as u64, bytes: bytes.len() as u64, blake3: digest.to_hex() },
+        );
     }
     let entry = StageShardEntry {
         shard: shard.index,

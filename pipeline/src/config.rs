@@ -125,7 +125,8 @@ mod tests {
     fn printed_defaults_parse_back_to_the_same_config() {
         let resolved = Config::default().resolve().unwrap();
         let text = resolved.to_toml();
-        for table in ["[pipeline]", "[output]", "[ingest]", "[expand]", "[expand.families]", "[bev]", "[geodesic]", "[field]", "[targets]"] {
+        for table in ["[pipeline]", "[output]", "[ingest]", "[expand]", "[expand.families]", "[bev]", "[geodesic]", "[field]", "[targets]"]
+        {
             assert!(text.contains(table), "{table} missing from\n{text}");
         }
         assert_eq!(Config::parse_toml(&text).unwrap().resolve().unwrap(), resolved);

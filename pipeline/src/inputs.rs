@@ -130,7 +130,11 @@ impl BundleIndex {
                             }),
                             None => file_rejects.push(file_reject(
                                 &split,
-                                &BundleError::new(ReasonCode::EpisodesFileUnreadable, format!("entry {} has no usable episode_id: {}", bad.index, bad.message), &ep_rel),
+                                &BundleError::new(
+                                    ReasonCode::EpisodesFileUnreadable,
+                                    format!("entry {} has no usable episode_id: {}", bad.index, bad.message),
+                                    &ep_rel,
+                                ),
                                 &ep_rel,
                             )),
                         }
@@ -138,7 +142,13 @@ impl BundleIndex {
                     for ep in file.episodes {
                         let scene = scene_name(&ep.scene_id);
                         let fingerprint = episode_fingerprint(&meta_hash, &split, &scene, &ep, &sources, meta.dataset, &digest_of);
-                        units.push(EpisodeUnit { split: split.clone(), episode_id: ep.episode_id.clone(), scene, record: Ok(Arc::new(ep)), fingerprint });
+                        units.push(EpisodeUnit {
+                            split: split.clone(),
+                            episode_id: ep.episode_id.clone(),
+                            scene,
+                            record: Ok(Arc::new(ep)),
+                            fingerprint,
+                        });
                     }
                 }
             }
@@ -209,7 +219,11 @@ fn episode_fingerprint(
         Some(Err(m)) => h.str("ann-bad").str(m),
         None => h.str("ann-file").digest(&digest_of(&sources.subinstructions_rel).unwrap_or_default()),
     };
-    for rel in [format!("scenes/{scene}/navmesh.obj"), format!("scenes/{scene}/semantic.json"), format!("replay/{split}/{}.parquet", ep.episode_id)] {
+    for rel in [
+        format!("scenes/{scene}/navmesh.obj"),
+        format!("scenes/{scene}/semantic.json"),
+        format!("replay/{split}/{}.parquet", ep.episode_id),
+    ] {
         h.str(&rel).digest(&digest_of(&rel).unwrap_or_default());
     }
     h.finish()
@@ -217,11 +231,13 @@ fn episode_fingerprint(
 
 fn hash_all_files(layout: &BundleLayout, cache: &StatCache) -> Result<BTreeMap<String, FileDigest>, PipelineError> {
     let rels = layout.all_files().map_err(|e| PipelineError::io_err(e, "cannot list the bundle", &layout.root))?;
-    let hashed: Vec<(String, std::io::Result<(u64, Digest)>)> =
-        rels.into_par_iter().map(|rel| {
+    let hashed: Vec<(String, std::io::Result<(u64, Digest)>)> = rels
+        .into_par_iter()
+        .map(|rel| {
             let h = cache.hash_file(&layout.root.join(&rel));
             (rel, h)
-        }).collect();
+        })
+        .collect();
     let mut out = BTreeMap::new();
     for (rel, h) in hashed {
         let (bytes, d) = h.map_err(|e| PipelineError::io_err(e, "cannot read", &layout.root.join(&rel)))?;

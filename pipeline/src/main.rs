@@ -92,11 +92,40 @@ enum Command {
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
+    /// Measure stages 3-6 (frame-slots/s) and whole builds (frames/s, peak memory) on a
+    /// synthetic bundle. Run it from a release build.
+    Bench {
+        /// Working directory for the bundle and the bench builds (reused between runs).
+        #[arg(long, default_value = "out/bench")]
+        work: PathBuf,
+        /// Approximate frames of the synthetic bundle.
+        #[arg(long, default_value_t = 2000)]
+        frames: usize,
+        /// Thread counts to measure (default: 1 and all cores).
+        #[arg(long, value_delimiter = ',')]
+        threads: Vec<usize>,
+        /// Raster resolutions to measure, metres.
+        #[arg(long, value_delimiter = ',', default_values_t = [0.1, 0.05])]
+        res: Vec<f64>,
+        /// Room size scale of the synthetic scenes (2 gives about a quarter of the raster as
+        /// effective free space).
+        #[arg(long, default_value_t = 2.0)]
+        room_scale: f64,
+        /// Skip the whole-build runs.
+        #[arg(long)]
+        kernels_only: bool,
+    },
 }
 
 fn init_logging(quiet: bool) {
     let level = if quiet { tracing::Level::WARN } else { tracing::Level::INFO };
-    tracing_subscriber::fmt().with_writer(std::io::stderr).with_max_level(level).with_target(false).without_time().init();
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_max_level(level)
+        .with_target(false)
+        .without_time()
+        .init();
 }
 
 fn bundle_or_default(args: &BuildArgs) -> Result<PathBuf> {
@@ -141,8 +170,15 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let bundle = bundle_or_default(&args)?;
             let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
             let started = std::time::Instant::now();
-            let report = build(BuildOptions { bundle: bundle.clone(), out: args.out.clone(), config, threads, part, progress: std::io::stderr().is_terminal() })
-                .with_context(|| format!("cofls build of {}", bundle.display()))?;
+            let report = build(BuildOptions {
+                bundle: bundle.clone(),
+                out: args.out.clone(),
+                config,
+                threads,
+                part,
+                progress: std::io::stderr().is_terminal(),
+            })
+            .with_context(|| format!("cofls build of {}", bundle.display()))?;
             for line in report.summary_lines() {
                 println!("{line}");
             }
@@ -155,7 +191,11 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 get("slots"),
                 counts.get("rejects").and_then(|r| r.as_object()).map_or(0, |m| m.values().filter_map(|v| v.as_u64()).sum::<u64>()),
                 started.elapsed().as_secs_f64(),
-                if report.manifest_written { args.out.join("manifest.json").display().to_string() } else { format!("{} (part manifest)", args.out.join("parts").display()) }
+                if report.manifest_written {
+                    args.out.join("manifest.json").display().to_string()
+                } else {
+                    format!("{} (part manifest)", args.out.join("parts").display())
+                }
             );
             Ok(ExitCode::SUCCESS)
         }
@@ -178,6 +218,36 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 println!("{line}");
             }
             Ok(if v.ok() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+        }
+        Command::Bench { work, frames, threads, res, room_scale, kernels_only } => {
+            let all = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let threads = if threads.is_empty() {
+                if all > 1 {
+                    vec![1, all]
+                } else {
+                    vec![1]
+                }
+            } else {
+                threads
+            };
+            let exe = std::env::current_exe().context("cannot locate the cofls executable")?;
+            let opts = cofls_pipeline::bench::BenchOptions {
+                work: work.clone(),
+                frames,
+                threads,
+                resolutions_m: res,
+                room_scale,
+                exe,
+                whole_builds: !kernels_only,
+            };
+            let report = cofls_pipeline::bench::bench(&opts)?;
+            for line in report.lines() {
+                println!("{line}");
+            }
+            let json = work.join("bench.json");
+            std::fs::write(&json, serde_json::to_vec_pretty(&report)?).with_context(|| format!("cannot write {}", json.display()))?;
+            println!("report: {}", json.display());
+            Ok(ExitCode::SUCCESS)
         }
         Command::Merge { out } => {
             let m = manifest::merge(&OutputLayout::new(&out))?;

@@ -69,7 +69,8 @@ pub fn write_manifest(out: &OutputLayout, manifest: &Manifest) -> Result<(), Pip
 
 pub fn read_manifest(out: &OutputLayout) -> Result<Manifest, PipelineError> {
     let path = out.manifest();
-    let text = std::fs::read_to_string(&path).map_err(|e| PipelineError::io_err(e, "cannot read the manifest (has this directory been built?)", &path))?;
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| PipelineError::io_err(e, "cannot read the manifest (has this directory been built?)", &path))?;
     Manifest::from_json(&text).map_err(|e| PipelineError::io(format!("malformed manifest ({e})"), &path))
 }
 
@@ -145,7 +146,10 @@ pub fn merge(out: &OutputLayout) -> Result<Manifest, PipelineError> {
     }
     if let Some(missing) = (0..n).find(|i| !by_part.contains_key(i)) {
         let name = PartManifest::file_name(missing, n);
-        return Err(PipelineError::io(format!("part {missing} of {n} is missing; run `cofls build --shard {missing}/{n}` first"), &out.parts_dir().join(name)));
+        return Err(PipelineError::io(
+            format!("part {missing} of {n} is missing; run `cofls build --shard {missing}/{n}` first"),
+            &out.parts_dir().join(name),
+        ));
     }
     let base = &first.manifest;
     for p in by_part.values() {
@@ -160,12 +164,16 @@ pub fn merge(out: &OutputLayout) -> Result<Manifest, PipelineError> {
             None
         };
         if let Some(what) = what {
-            return Err(PipelineError::Build(format!("part {} of {n} was built with different {what} than part {}; rebuild it", p.part, first.part)));
+            return Err(PipelineError::Build(format!(
+                "part {} of {n} was built with different {what} than part {}; rebuild it",
+                p.part, first.part
+            )));
         }
     }
     let mut merged = base.clone();
     for (name, stage) in merged.stages.iter_mut() {
-        let mut all: Vec<StageShardEntry> = by_part.values().flat_map(|p| p.manifest.stages.get(name).map(|s| s.shards.clone()).unwrap_or_default()).collect();
+        let mut all: Vec<StageShardEntry> =
+            by_part.values().flat_map(|p| p.manifest.stages.get(name).map(|s| s.shards.clone()).unwrap_or_default()).collect();
         all.sort_by_key(|e| e.shard);
         if all.len() != base.shards.len() || all.iter().enumerate().any(|(i, e)| e.shard as usize != i) {
             return Err(PipelineError::Build(format!("stage {name}: the parts do not cover every shard exactly once")));

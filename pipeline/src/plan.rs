@@ -42,7 +42,10 @@ pub fn plan_shards(index: &BundleIndex, episodes_per_shard: usize) -> Vec<Shard>
 /// Parses a `--shard I/N` argument.
 pub fn parse_shard_spec(s: &str) -> Result<(u32, u32), String> {
     let (i, n) = s.split_once('/').ok_or_else(|| format!("--shard {s:?}: expected I/N, e.g. 0/4"))?;
-    let (i, n): (u32, u32) = (i.trim().parse().map_err(|_| format!("--shard {s:?}: I is not a number"))?, n.trim().parse().map_err(|_| format!("--shard {s:?}: N is not a number"))?);
+    let (i, n): (u32, u32) = (
+        i.trim().parse().map_err(|_| format!("--shard {s:?}: I is not a number"))?,
+        n.trim().parse().map_err(|_| format!("--shard {s:?}: N is not a number"))?,
+    );
     if n == 0 || i >= n {
         return Err(format!("--shard {s:?}: need 0 <= I < N"));
     }

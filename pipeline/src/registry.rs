@@ -70,7 +70,14 @@ pub const STAGES: [StageDef; 6] = [
         config: |c| json(&c.expand),
         run: run_expand,
     },
-    StageDef { name: bev::NAME, version: bev::VERSION, upstream: &["ingest"], tables: &["bev", "rejects/bev"], config: |c| json(&c.bev), run: run_bev },
+    StageDef {
+        name: bev::NAME,
+        version: bev::VERSION,
+        upstream: &["ingest"],
+        tables: &["bev", "rejects/bev"],
+        config: |c| json(&c.bev),
+        run: run_bev,
+    },
     StageDef {
         name: geodesic::NAME,
         version: geodesic::VERSION,
@@ -79,7 +86,14 @@ pub const STAGES: [StageDef; 6] = [
         config: |c| json(&c.geodesic),
         run: run_geodesic,
     },
-    StageDef { name: field::NAME, version: field::VERSION, upstream: &["geodesic", "bev"], tables: &["fields"], config: |c| json(&c.field), run: run_field },
+    StageDef {
+        name: field::NAME,
+        version: field::VERSION,
+        upstream: &["geodesic", "bev"],
+        tables: &["fields"],
+        config: |c| json(&c.field),
+        run: run_field,
+    },
     StageDef {
         name: targets::NAME,
         version: targets::VERSION,
@@ -95,8 +109,11 @@ pub fn stage_def(name: &str) -> Option<&'static StageDef> {
 }
 
 fn batch<T: Table>(work: &ShardWork<'_>, table: &str, rows: &[T]) -> Result<TableBatch, PipelineError> {
-    let batch = T::to_batch(rows, &work.run.tables)
-        .map_err(|e| PipelineError::Table { table: table.to_string(), shard: work.shard.index, message: e.to_string() })?;
+    let batch = T::to_batch(rows, &work.run.tables).map_err(|e| PipelineError::Table {
+        table: table.to_string(),
+        shard: work.shard.index,
+        message: e.to_string(),
+    })?;
     Ok(TableBatch { table: table.to_string(), batch })
 }
 
@@ -145,7 +162,14 @@ fn ingest_unit(work: &ShardWork<'_>, unit: &EpisodeUnit) -> IngestedEpisode {
     };
     let gt = match (&sources.gt, sources.gt_entry(&unit.episode_id)) {
         (Err(e), _) => return bundle_reject(unit, e, root),
-        (Ok(_), None) => return unit_reject(unit, ReasonCode::GtEntryMissing, "the ground-truth file has no entry for this episode".into(), sources.gt_rel.clone()),
+        (Ok(_), None) => {
+            return unit_reject(
+                unit,
+                ReasonCode::GtEntryMissing,
+                "the ground-truth file has no entry for this episode".into(),
+                sources.gt_rel.clone(),
+            )
+        }
         (Ok(_), Some(Err(m))) => return unit_reject(unit, ReasonCode::GtFileUnreadable, m.clone(), sources.gt_rel.clone()),
         (Ok(_), Some(Ok(g))) => g,
     };
@@ -324,11 +348,13 @@ fn run_geodesic(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> 
         .collect();
     let mut geo: Vec<GeodesicRow> = Vec::new();
     let mut rejects = Vec::new();
+    let mut unfilled = 0u64;
     for r in results {
+        unfilled += u64::from(r.rows.len() < cfg.expand.k_slots);
         geo.extend(r.rows);
         rejects.extend(r.rejects);
     }
-    let mut counts = BTreeMap::new();
+    let mut counts = BTreeMap::from([("frames_with_unfilled_slots".to_string(), unfilled)]);
     counts.insert("slots".to_string(), geo.len() as u64);
     for g in &geo {
         *counts.entry(format!("slots_by_family.{}", g.family)).or_default() += 1;
@@ -351,8 +377,7 @@ fn run_field(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
     let geo = rows(&w.data.geodesic);
     let run = w.run;
     let cfg = &run.config.get().field;
-    let fields: Vec<FieldRow> =
-        geo.par_iter().map_init(FieldScratch::default, |s, g| field_row(g, &run.tables.geometry, cfg, s)).collect();
+    let fields: Vec<FieldRow> = geo.par_iter().map_init(FieldScratch::default, |s, g| field_row(g, &run.tables.geometry, cfg, s)).collect();
     let counts = BTreeMap::from([("fields".to_string(), fields.len() as u64)]);
     Ok(StageOutput { tables: vec![batch(work, "fields", &fields)?], counts })
 }

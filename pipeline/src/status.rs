@@ -36,7 +36,13 @@ impl StatusReport {
                 }
             }
             let stale: Vec<String> = causes.iter().map(|(c, shards)| format!("{c} {}", shards.len())).collect();
-            out.push(format!("{:<9} fresh {:>4}  stale {:>4}{}", def.name, fresh, rows.len() - fresh, if stale.is_empty() { String::new() } else { format!(" ({})", stale.join(", ")) }));
+            out.push(format!(
+                "{:<9} fresh {:>4}  stale {:>4}{}",
+                def.name,
+                fresh,
+                rows.len() - fresh,
+                if stale.is_empty() { String::new() } else { format!(" ({})", stale.join(", ")) }
+            ));
             for (c, shards) in causes {
                 let list: Vec<String> = shards.iter().map(|s| format!("{s:05}")).collect();
                 out.push(format!("  {c}: shards {}", list.join(" ")));
@@ -58,7 +64,8 @@ pub fn status(bundle: &Path, out: &OutputLayout, config: ResolvedConfig) -> Resu
             let ups = upstream_keys(def, &done);
             let cfg_hash = hashes.get(def.name).copied().unwrap_or_default();
             let key = stage_key(def.name, def.version, &cfg_hash, &ups, &shard.fingerprint);
-            let parts = KeyParts { version: def.version, config_hash: &cfg_hash, upstream_keys: &ups, input_fingerprint: &shard.fingerprint };
+            let parts =
+                KeyParts { version: def.version, config_hash: &cfg_hash, upstream_keys: &ups, input_fingerprint: &shard.fingerprint };
             let prev = previous.get(&(def.name.to_string(), shard.index));
             let cause = decide(&run, def, prev, &parts, &key).err();
             let mut entry = prev.cloned().unwrap_or_else(|| StageShardEntry {

@@ -30,7 +30,13 @@ impl VerifyReport {
         out.push(if self.ok() {
             format!("ok: {} files match the manifest", self.checked)
         } else {
-            format!("FAILED: {} files checked, {} missing, {} corrupt, {} extra", self.checked, self.missing.len(), self.mismatched.len(), self.extra.len())
+            format!(
+                "FAILED: {} files checked, {} missing, {} corrupt, {} extra",
+                self.checked,
+                self.missing.len(),
+                self.mismatched.len(),
+                self.extra.len()
+            )
         });
         out
     }
@@ -46,7 +52,9 @@ pub fn verify(out: &OutputLayout) -> Result<VerifyReport, PipelineError> {
         report.checked += 1;
         match std::fs::metadata(&path) {
             Err(_) => report.missing.push(f.file.clone()),
-            Ok(m) if m.len() != f.bytes => report.mismatched.push((f.file.clone(), format!("{} bytes, manifest says {}", m.len(), f.bytes))),
+            Ok(m) if m.len() != f.bytes => {
+                report.mismatched.push((f.file.clone(), format!("{} bytes, manifest says {}", m.len(), f.bytes)))
+            }
             Ok(_) => match hash_path(&path) {
                 Err(e) => report.mismatched.push((f.file.clone(), format!("unreadable ({e})"))),
                 Ok(d) if d.to_hex() != f.blake3 => report.mismatched.push((f.file.clone(), "BLAKE3 differs from the manifest".to_string())),

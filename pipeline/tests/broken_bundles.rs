@@ -1,6 +1,8 @@
 //! A corpus of broken inputs: each broken episode lands in `rejects` with its own reason code and
 //! a message naming the file, the rest of the build succeeds, nothing panics, nothing is lost.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::collections::BTreeSet;
@@ -45,7 +47,8 @@ fn every_broken_episode_is_rejected_with_its_reason_and_file() {
     let split = opts.split.clone();
     let ep_path = bundle.join(format!("episodes/{split}.json.gz"));
     let mut episodes = read_json_gz(&ep_path);
-    let ids: Vec<String> = episodes["episodes"].as_array().unwrap().iter().map(|e| e["episode_id"].to_string().trim_matches('"').to_string()).collect();
+    let ids: Vec<String> =
+        episodes["episodes"].as_array().unwrap().iter().map(|e| e["episode_id"].to_string().trim_matches('"').to_string()).collect();
     assert!(ids.len() >= 10);
 
     // Per-episode breakages, one reason each.
@@ -103,7 +106,10 @@ fn every_broken_episode_is_rejected_with_its_reason_and_file() {
         assert!(r.file.as_deref().unwrap_or("").starts_with(file), "{reason}: file {:?}", r.file);
         assert!(!r.message.is_empty());
     }
-    for (split_name, reason, file) in [("badjson", "episodes_file_unreadable", "episodes/badjson.json.gz"), ("truncgz", "episodes_file_unreadable", "episodes/truncgz.json.gz")] {
+    for (split_name, reason, file) in [
+        ("badjson", "episodes_file_unreadable", "episodes/badjson.json.gz"),
+        ("truncgz", "episodes_file_unreadable", "episodes/truncgz.json.gz"),
+    ] {
         let r = rejects.iter().find(|r| r.split == split_name).unwrap_or_else(|| panic!("no reject for split {split_name}"));
         assert_eq!((r.reason.as_str(), r.file.as_deref(), r.episode_id.as_deref()), (reason, Some(file), None));
     }

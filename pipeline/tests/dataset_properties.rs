@@ -1,6 +1,8 @@
 //! Properties of a complete build of synthetic bundles: every table, the families, the
 //! geometry, and the physics of the stored targets.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
@@ -50,6 +52,12 @@ fn default_build_is_complete_and_physically_sound() {
     assert_eq!(b.fields.len(), b.geo.len());
     assert_eq!(b.targets.len(), b.geo.len());
 
+    for bev in &b.bev {
+        let g = &b.ctx.geometry;
+        let agent = g.idx(bev.agent_row as usize, bev.agent_col as usize);
+        assert!(bev.mask[agent] & cofls_schemas::mask_bits::EFF != 0, "the agent cell is effective free space");
+        assert_eq!(bev.n_eff as usize, bev.mask.iter().filter(|m| *m & cofls_schemas::mask_bits::EFF != 0).count());
+    }
     families_appear_and_texts_name_targets(&b);
     trajectories_start_at_origin_and_end_at_goal(&b);
     distances_are_ordered(&b);
@@ -59,7 +67,8 @@ fn default_build_is_complete_and_physically_sound() {
 }
 
 fn families_appear_and_texts_name_targets(b: &Built) {
-    let by_key: HashMap<(&str, u32, u16), &SlotRow> = b.slots.iter().map(|s| ((s.episode_id.as_str(), s.frame_idx, s.candidate), s)).collect();
+    let by_key: HashMap<(&str, u32, u16), &SlotRow> =
+        b.slots.iter().map(|s| ((s.episode_id.as_str(), s.frame_idx, s.candidate), s)).collect();
     let mut seen: BTreeMap<String, usize> = BTreeMap::new();
     for g in &b.geo {
         *seen.entry(g.family.clone()).or_default() += 1;
@@ -98,7 +107,10 @@ fn trajectories_start_at_origin_and_end_at_goal(b: &Built) {
         let at_origin_cell = (geo.agent_row, geo.agent_col) == (0, g.k as u16);
         if t.path_length_m > 0.0 || at_origin_cell {
             let end = traj_end(t);
-            assert!((f64::from(end[0]) - gx).abs() < 1e-5 && (f64::from(end[1]) - gy).abs() < 1e-5, "trajectory ends at {end:?}, goal ({gx}, {gy})");
+            assert!(
+                (f64::from(end[0]) - gx).abs() < 1e-5 && (f64::from(end[1]) - gy).abs() < 1e-5,
+                "trajectory ends at {end:?}, goal ({gx}, {gy})"
+            );
         }
         assert!(geo.agent_d_w.is_finite(), "retained slots reach their goal");
     }

@@ -1,6 +1,8 @@
 //! Same bundle and config, same bytes: across thread counts, across shard execution orders and
 //! part builds merged, and across repeated builds into fresh directories.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use cofls_pipeline::build::{build, BuildOptions};
@@ -21,7 +23,15 @@ fn thread_counts_and_shard_orders_give_identical_bytes() {
     // Parts built in reverse order, then merged, equal the single build.
     let parts = dir.join("parts");
     for i in [2u32, 0, 1] {
-        build(BuildOptions { bundle: bundle.clone(), out: parts.clone(), config: cfg.clone(), threads: 2, part: Some((i, 3)), progress: false }).unwrap();
+        build(BuildOptions {
+            bundle: bundle.clone(),
+            out: parts.clone(),
+            config: cfg.clone(),
+            threads: 2,
+            part: Some((i, 3)),
+            progress: false,
+        })
+        .unwrap();
     }
     merge(&OutputLayout::new(&parts)).unwrap();
     assert_same_dataset(&dir.join("t1"), &parts);
@@ -36,7 +46,15 @@ fn merge_refuses_missing_parts_and_mismatched_configs() {
     let cfg = config("[pipeline]\nepisodes_per_shard = 1\n");
     let out = dir.join("out");
     let part = |i: u32, cfg: &cofls_pipeline::config::ResolvedConfig| {
-        build(BuildOptions { bundle: bundle.clone(), out: out.clone(), config: cfg.clone(), threads: 1, part: Some((i, 2)), progress: false }).unwrap()
+        build(BuildOptions {
+            bundle: bundle.clone(),
+            out: out.clone(),
+            config: cfg.clone(),
+            threads: 1,
+            part: Some((i, 2)),
+            progress: false,
+        })
+        .unwrap()
     };
     part(0, &cfg);
     let err = merge(&OutputLayout::new(&out)).unwrap_err().to_string();

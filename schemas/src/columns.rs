@@ -7,8 +7,8 @@ use std::sync::Arc;
 use arrow_array::cast::AsArray;
 use arrow_array::types::{Float16Type, Float32Type, UInt16Type, UInt32Type, UInt8Type};
 use arrow_array::{
-    Array, ArrayRef, BinaryArray, BooleanArray, FixedSizeListArray, Float16Array, Float32Array, ListArray, RecordBatch,
-    StringArray, UInt16Array, UInt32Array, UInt8Array,
+    Array, ArrayRef, BinaryArray, BooleanArray, FixedSizeListArray, Float16Array, Float32Array, ListArray, RecordBatch, StringArray,
+    UInt16Array, UInt32Array, UInt8Array,
 };
 use arrow_buffer::OffsetBuffer;
 use arrow_schema::{DataType, Field, FieldRef, Schema};
@@ -226,9 +226,7 @@ impl<'a> ColReader<'a> {
         let list = self.column(name)?.as_list_opt::<i32>().ok_or_else(|| self.wrong(name))?;
         let vals = list.values().as_string_opt::<i32>().ok_or_else(|| self.wrong(name))?;
         let offsets = list.value_offsets();
-        Ok((0..list.len())
-            .map(|i| (offsets[i] as usize..offsets[i + 1] as usize).map(|p| vals.value(p).to_string()).collect())
-            .collect())
+        Ok((0..list.len()).map(|i| (offsets[i] as usize..offsets[i + 1] as usize).map(|p| vals.value(p).to_string()).collect()).collect())
     }
 }
 

@@ -51,10 +51,7 @@ impl Family {
     }
 
     pub fn is_region(self) -> bool {
-        matches!(
-            self,
-            Self::EnterRegion | Self::TurnIntoRegion | Self::ExitEnterRegion | Self::TurnExitEnterRegion | Self::ImplicitTurn
-        )
+        matches!(self, Self::EnterRegion | Self::TurnIntoRegion | Self::ExitEnterRegion | Self::TurnExitEnterRegion | Self::ImplicitTurn)
     }
 
     pub fn is_object(self) -> bool {

@@ -92,7 +92,7 @@ mod tests {
 
     #[test]
     fn metadata_is_valid_sorted_json_like_text() {
-        let g = RasterGeometry::new(5.0, 0.1, 1.5707963267948966, 5.0).unwrap();
+        let g = RasterGeometry::new(5.0, 0.1, std::f64::consts::FRAC_PI_2, 5.0).unwrap();
         let m = g.to_metadata_json();
         assert!(m.starts_with("{\"cols\":101,"));
         assert!(m.contains("\"res_m\":0.1,"));

@@ -42,16 +42,14 @@ pub fn encode_parquet(batch: &RecordBatch, created_by: &str, opts: WriteOptions)
         .set_created_by(created_by.to_string())
         .set_key_value_metadata(Some(kv.into_iter().map(|(k, v)| KeyValue::new(k, v)).collect()))
         .build();
-    let mut writer =
-        ArrowWriter::try_new(Vec::new(), batch.schema(), Some(props)).map_err(|e| SchemaError::Parquet(e.to_string()))?;
+    let mut writer = ArrowWriter::try_new(Vec::new(), batch.schema(), Some(props)).map_err(|e| SchemaError::Parquet(e.to_string()))?;
     writer.write(batch).map_err(|e| SchemaError::Parquet(e.to_string()))?;
     writer.into_inner().map_err(|e| SchemaError::Parquet(e.to_string()))
 }
 
 /// Decodes a whole Parquet file into one batch (files are shard-sized by design).
 pub fn decode_parquet(bytes: Vec<u8>) -> Result<RecordBatch, SchemaError> {
-    let builder = ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::from(bytes))
-        .map_err(|e| SchemaError::Parquet(e.to_string()))?;
+    let builder = ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::from(bytes)).map_err(|e| SchemaError::Parquet(e.to_string()))?;
     let schema = builder.schema().clone();
     let reader = builder.with_batch_size(1 << 16).build().map_err(|e| SchemaError::Parquet(e.to_string()))?;
     let batches: Vec<RecordBatch> = reader.collect::<Result<_, _>>().map_err(|e| SchemaError::Parquet(e.to_string()))?;
@@ -76,8 +74,7 @@ fn arrow_select_concat(schema: &arrow_schema::SchemaRef, batches: &[RecordBatch]
 
 /// Key-value metadata of a Parquet file's footer, sorted by key.
 pub fn read_kv_metadata(bytes: Vec<u8>) -> Result<HashMap<String, String>, SchemaError> {
-    let builder = ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::from(bytes))
-        .map_err(|e| SchemaError::Parquet(e.to_string()))?;
+    let builder = ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::from(bytes)).map_err(|e| SchemaError::Parquet(e.to_string()))?;
     let kv = builder.metadata().file_metadata().key_value_metadata().cloned().unwrap_or_default();
     Ok(kv.into_iter().filter_map(|k| k.value.map(|v| (k.key, v))).collect())
 }

@@ -295,7 +295,8 @@ impl Table for RejectRow {
     fn from_batch(batch: &RecordBatch, ctx: &TableContext) -> Result<Vec<Self>, SchemaError> {
         check_batch::<Self>(batch, ctx)?;
         let r = ColReader::new(batch, Self::NAME);
-        let (stage, split, id, fi, cand) = (r.str("stage")?, r.str("split")?, r.str("episode_id")?, r.u32("frame_idx")?, r.u16("candidate")?);
+        let (stage, split, id, fi, cand) =
+            (r.str("stage")?, r.str("split")?, r.str("episode_id")?, r.u32("frame_idx")?, r.u16("candidate")?);
         let (reason, msg, file) = (r.str("reason")?, r.str("message")?, r.str("file")?);
         Ok((0..batch.num_rows())
             .map(|i| RejectRow {
@@ -367,7 +368,8 @@ impl Table for SlotRow {
     fn from_batch(batch: &RecordBatch, ctx: &TableContext) -> Result<Vec<Self>, SchemaError> {
         check_batch::<Self>(batch, ctx)?;
         let r = ColReader::new(batch, Self::NAME);
-        let (id, fi, cand, fam, text) = (r.str("episode_id")?, r.u32("frame_idx")?, r.u16("candidate")?, r.str("family")?, r.str("instruction")?);
+        let (id, fi, cand, fam, text) =
+            (r.str("episode_id")?, r.u32("frame_idx")?, r.u16("candidate")?, r.str("family")?, r.str("instruction")?);
         let (side, oid, ocat, rid, rcat, name) = (
             r.str("side")?,
             r.u32("object_id")?,
@@ -722,8 +724,13 @@ impl Table for TargetRow {
         let r = ColReader::new(batch, Self::NAME);
         let (id, fi, slot, cand, fam, text) =
             (r.str("episode_id")?, r.u32("frame_idx")?, r.u8("slot")?, r.u16("candidate")?, r.str("family")?, r.str("instruction")?);
-        let (traj, len, act, el, th) =
-            (r.fixed_f32("trajectory", n)?, r.f32("path_length_m")?, r.u8("action")?, r.bool("training_eligible")?, r.f32("lookahead_theta_rad")?);
+        let (traj, len, act, el, th) = (
+            r.fixed_f32("trajectory", n)?,
+            r.f32("path_length_m")?,
+            r.u8("action")?,
+            r.bool("training_eligible")?,
+            r.f32("lookahead_theta_rad")?,
+        );
         Ok((0..batch.num_rows())
             .map(|i| TargetRow {
                 episode_id: id.value(i).to_string(),

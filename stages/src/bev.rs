@@ -120,13 +120,7 @@ pub struct BevScratch {
 }
 
 /// The BEV of one frame, or the reject that says why it has none.
-pub fn bev_frame(
-    frame: &FrameRow,
-    depth_mm: &[u16],
-    nav: &NavIndex,
-    ctx: &BevContext,
-    s: &mut BevScratch,
-) -> Result<BevRow, RejectRow> {
+pub fn bev_frame(frame: &FrameRow, depth_mm: &[u16], nav: &NavIndex, ctx: &BevContext, s: &mut BevScratch) -> Result<BevRow, RejectRow> {
     let g = &ctx.geometry;
     let n = g.cells();
     let pose = Pose { position: frame.position.map(f64::from), yaw_rad: f64::from(frame.yaw_rad) };
@@ -157,9 +151,7 @@ pub fn bev_frame(
     d_free.iter_mut().for_each(|d| *d *= res);
     d_obs.iter_mut().for_each(|d| *d *= res);
     let mask: Vec<u8> = (0..n)
-        .map(|i| {
-            u8::from(s.free[i]) * mask_bits::FREE + u8::from(s.vis[i]) * mask_bits::VIS + u8::from(s.eff[i]) * mask_bits::EFF
-        })
+        .map(|i| u8::from(s.free[i]) * mask_bits::FREE + u8::from(s.vis[i]) * mask_bits::VIS + u8::from(s.eff[i]) * mask_bits::EFF)
         .collect();
     Ok(BevRow {
         episode_id: frame.episode_id.clone(),

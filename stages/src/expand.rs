@@ -4,17 +4,20 @@
 //! semantic images, the scene's semantics (objects with mpcat40 categories and regions, AABBs) and
 //! navmesh. Outputs: the frame's `slots` rows, the candidate pool in rank order: candidate 0 is
 //! the human anchor (sub-instruction text and sub-goal, with the remaining sub-path in the ego
-//! frame), then up to K-1 primaries and `backups` backups sampled from what the frame shows:
-//! region-grounded candidates first (enter, turn into, exit-enter, turn and exit-enter,
-//! target-implicit turn), then object-grounded ones (toward, past), then the optional forward
-//! family; a rare terminal candidate ("stop here") is inserted among the primaries. Candidates
-//! whose goal has no navigable point go to `rejects`.
+//! frame), then up to K-1 primaries and `backups` backups sampled from what the frame shows, in
+//! tiers: one candidate per visible target with a random applicable family, region-grounded
+//! first (enter, turn into, exit-enter, turn and exit-enter, target-implicit turn), then
+//! object-grounded (toward, past); then the other applicable families of the same targets
+//! (regions first again); then the optional forward family. A rare terminal candidate ("stop
+//! here") is inserted among the primaries. Candidates whose goal has no navigable point go to
+//! `rejects`.
 //!
 //! Visibility: an object covers at least `object_min_pixels` (at 224x224-equivalent resolution),
 //! its category at least `category_min_pixels`, its category is in the allow list and its centre
 //! lies 0.3-8 m away; a region's objects cover at least `region_min_pixels` and it is not the
 //! region the agent stands in. Goals: objects, the first navigable point walking from the centre
-//! toward the agent (at most 1 m); passed objects, the same walk from a point beyond the object;
+//! toward the agent (at most 1 m); passed objects, the same walk from a point beside and past the
+//! object;
 //! regions, the median-range navigable floor point of the region seen in the frame (else the
 //! navigable point of its AABB nearest the agent); side = sign of the goal's bearing when it is
 //! more than `side_threshold_deg` off-axis.
@@ -41,9 +44,31 @@ pub const VERSION: u32 = 1;
 
 /// The mpcat40 categories an object-grounded instruction may name.
 pub const DEFAULT_ALLOW_LIST: [&str; 25] = [
-    "chair", "table", "bed", "sofa", "cabinet", "sink", "toilet", "bathtub", "shower", "cushion", "plant", "mirror", "shelving",
-    "chest_of_drawers", "counter", "stool", "fireplace", "tv_monitor", "picture", "towel", "appliances", "lighting", "seating",
-    "railing", "curtain",
+    "chair",
+    "table",
+    "bed",
+    "sofa",
+    "cabinet",
+    "sink",
+    "toilet",
+    "bathtub",
+    "shower",
+    "cushion",
+    "plant",
+    "mirror",
+    "shelving",
+    "chest_of_drawers",
+    "counter",
+    "stool",
+    "fireplace",
+    "tv_monitor",
+    "picture",
+    "towel",
+    "appliances",
+    "lighting",
+    "seating",
+    "railing",
+    "curtain",
 ];
 
 /// Which template families may be sampled.
@@ -115,7 +140,8 @@ pub struct ExpandConfig {
     pub object_goal_max_offset_m: f64,
     /// Step of the walk from an object's centre toward the agent in search of a navigable goal.
     pub object_goal_step_m: f64,
-    /// How far beyond a passed object its goal lies.
+    /// How far past a passed object's centre (along the line of sight) its goal lies, at most
+    /// half a metre beyond its far side.
     pub pass_beyond_m: f64,
     /// A region goal more than this far off-axis gives a left or right side.
     pub side_threshold_deg: f64,
@@ -269,6 +295,13 @@ pub struct FrameExpansion {
     pub rejects: Vec<RejectRow>,
 }
 
+/// Candidates of one kind: one per target with a random family, and the other families.
+#[derive(Default)]
+struct Tiered {
+    primary: Vec<Candidate>,
+    extra: Vec<Candidate>,
+}
+
 /// A candidate before ranking.
 struct Candidate {
     family: Family,
@@ -335,11 +368,16 @@ pub fn expand_frame(frame: &FrameRow, semantic: &[u16], depth_mm: &[u16], scene:
     let counts = pixel_counts(semantic, scene);
     let scale = f64::from(ctx.camera.width * ctx.camera.height) / (224.0 * 224.0);
     let current = scene.current_region(pose.position);
-    let mut regions = region_candidates(&view, &counts, scale, current, semantic, depth_mm, &mut out.rejects);
-    let mut objects = object_candidates(&view, &counts, scale, &mut out.rejects);
-    view.rng("order:regions").shuffle(&mut regions);
-    view.rng("order:objects").shuffle(&mut objects);
-    let mut pool: Vec<Candidate> = regions.into_iter().chain(objects).chain(forward_candidate(&view)).collect();
+    let regions = region_candidates(&view, &counts, scale, current, semantic, depth_mm, &mut out.rejects);
+    let objects = object_candidates(&view, &counts, scale, &mut out.rejects);
+    let tiers =
+        [(regions.primary, "regions"), (objects.primary, "objects"), (regions.extra, "regions:extra"), (objects.extra, "objects:extra")];
+    let mut pool: Vec<Candidate> = Vec::new();
+    for (mut tier, name) in tiers {
+        view.rng(&format!("order:{name}")).shuffle(&mut tier);
+        pool.extend(tier);
+    }
+    pool.extend(forward_candidate(&view));
     insert_terminal(&view, &mut pool);
     let keep = ctx.cfg.k_slots.saturating_sub(1) + ctx.cfg.backups;
     pool.truncate(keep);
@@ -418,7 +456,7 @@ fn region_candidates(
     semantic: &[u16],
     depth_mm: &[u16],
     rejects: &mut Vec<RejectRow>,
-) -> Vec<Candidate> {
+) -> Tiered {
     let mut per_region: BTreeMap<u32, u64> = BTreeMap::new();
     for o in &v.scene.objects {
         if let (Some(r), c) = (o.region, counts[o.id as usize]) {
@@ -434,19 +472,26 @@ fn region_candidates(
         .filter_map(|(id, _)| v.scene.regions.get(id))
         .filter(|r| current.is_none_or(|c| c.id != r.id))
         .collect();
+    let mut out = Tiered::default();
     if visible.is_empty() {
-        return Vec::new();
+        return out;
     }
     let floor_points = visible_floor_points(v, semantic, depth_mm);
-    let mut out = Vec::new();
     for r in visible {
         let goal = region_goal(v, r, floor_points.get(&r.id).map(Vec::as_slice).unwrap_or(&[]));
         let Some(goal) = goal else {
             rejects.push(v.reject(format!("region {} ({}) has no navigable point at the agent's level", r.id, r.category)));
             continue;
         };
-        if let Some(c) = region_candidate(v, r, current, goal) {
-            out.push(c);
+        let mut families = region_families(v, current, goal);
+        v.rng(&format!("region_family:{}", r.id)).shuffle(&mut families);
+        for (k, f) in families.into_iter().enumerate() {
+            let c = region_candidate(v, r, current, goal, f);
+            if k == 0 {
+                out.primary.push(c);
+            } else {
+                out.extra.push(c);
+            }
         }
     }
     out
@@ -499,10 +544,12 @@ fn region_goal(v: &FrameView<'_>, r: &RegionInfo, seen: &[(f64, [f64; 3])]) -> O
     best.map(|b| b.1)
 }
 
-fn region_candidate(v: &FrameView<'_>, r: &RegionInfo, current: Option<&RegionInfo>, goal: [f64; 3]) -> Option<Candidate> {
+/// The enabled region families that apply to a goal (side-dependent ones need a side, exit
+/// families a current region).
+fn region_families(v: &FrameView<'_>, current: Option<&RegionInfo>, goal: [f64; 3]) -> Vec<Family> {
     let side = v.side_of(goal);
     let families = &v.ctx.cfg.families;
-    let applicable: Vec<Family> = [
+    [
         (Family::EnterRegion, true),
         (Family::TurnIntoRegion, side.is_some()),
         (Family::ExitEnterRegion, current.is_some()),
@@ -512,19 +559,22 @@ fn region_candidate(v: &FrameView<'_>, r: &RegionInfo, current: Option<&RegionIn
     .into_iter()
     .filter(|&(f, ok)| ok && families.enabled(f))
     .map(|(f, _)| f)
-    .collect();
-    let family = *v.rng(&format!("region_family:{}", r.id)).choose(&applicable)?;
+    .collect()
+}
+
+fn region_candidate(v: &FrameView<'_>, r: &RegionInfo, current: Option<&RegionInfo>, goal: [f64; 3], family: Family) -> Candidate {
+    let side = v.side_of(goal);
     let name = region_display_name(&r.category);
     let cur_name = current.map(|c| region_display_name(&c.category));
     let text = fill(v.phrase(family, &r.id.to_string()), None, Some(&name), cur_name.as_deref(), side);
     let side = if matches!(family, Family::TurnIntoRegion | Family::TurnExitEnterRegion | Family::ImplicitTurn) { side } else { None };
-    Some(Candidate { family, text, side, object: None, region: Some((r.id, r.category.clone())), target_name: Some(name), goal })
+    Candidate { family, text, side, object: None, region: Some((r.id, r.category.clone())), target_name: Some(name), goal }
 }
 
 // ---------------------------------------------------------------------------------------------
 // objects
 
-fn object_candidates(v: &FrameView<'_>, counts: &[u32], scale: f64, rejects: &mut Vec<RejectRow>) -> Vec<Candidate> {
+fn object_candidates(v: &FrameView<'_>, counts: &[u32], scale: f64, rejects: &mut Vec<RejectRow>) -> Tiered {
     let cfg = &v.ctx.cfg;
     let (obj_px, cat_px) = (f64::from(cfg.object_min_pixels) * scale, f64::from(cfg.category_min_pixels) * scale);
     let mut per_category: BTreeMap<&str, u64> = BTreeMap::new();
@@ -542,25 +592,48 @@ fn object_candidates(v: &FrameView<'_>, counts: &[u32], scale: f64, rejects: &mu
             best.insert(&o.category, (c, o));
         }
     }
-    let mut out = Vec::new();
+    let mut out = Tiered::default();
     for (cat, (_, o)) in best {
         if (per_category[cat] as f64) < cat_px {
             continue;
         }
-        let applicable: Vec<Family> =
+        let mut families: Vec<Family> =
             [Family::TowardObject, Family::PassObject].into_iter().filter(|&f| cfg.families.enabled(f)).collect();
-        let Some(&family) = v.rng(&format!("object_family:{}", o.id)).choose(&applicable) else { continue };
-        let goal = match family {
-            Family::PassObject => pass_goal(v, o),
-            _ => toward_goal(v, o),
-        };
-        let Some(goal) = goal else {
-            rejects.push(v.reject(format!("object {} ({}) has no navigable goal within {} m", o.id, o.category, cfg.object_goal_max_offset_m)));
-            continue;
-        };
-        let name = object_display_name(&o.category);
-        let text = fill(v.phrase(family, &o.id.to_string()), Some(&name), None, None, None);
-        out.push(Candidate { family, text, side: None, object: Some((o.id, o.category.clone())), region: None, target_name: Some(name), goal });
+        v.rng(&format!("object_family:{}", o.id)).shuffle(&mut families);
+        let mut first = true;
+        for family in families {
+            let goal = match family {
+                Family::PassObject => pass_goal(v, o),
+                _ => toward_goal(v, o),
+            };
+            let Some(goal) = goal else {
+                let m = format!(
+                    "{} object {} ({}) has no navigable goal within {} m",
+                    family.as_str(),
+                    o.id,
+                    o.category,
+                    cfg.object_goal_max_offset_m
+                );
+                rejects.push(v.reject(m));
+                continue;
+            };
+            let name = object_display_name(&o.category);
+            let text = fill(v.phrase(family, &o.id.to_string()), Some(&name), None, None, None);
+            let c = Candidate {
+                family,
+                text,
+                side: None,
+                object: Some((o.id, o.category.clone())),
+                region: None,
+                target_name: Some(name),
+                goal,
+            };
+            if std::mem::take(&mut first) {
+                out.primary.push(c);
+            } else {
+                out.extra.push(c);
+            }
+        }
     }
     out
 }
@@ -587,8 +660,9 @@ fn toward_goal(v: &FrameView<'_>, o: &ObjectInfo) -> Option<[f64; 3]> {
     walk_to_navigable(v, [o.center[0], o.center[2]], v.ctx.cfg.object_goal_max_offset_m)
 }
 
-/// A point `pass_beyond_m` past the object's far side (seen from the agent), walked back toward
-/// the agent to the first navigable point.
+/// A point beside the object and `pass_beyond_m` past its centre's depth (seen from the agent),
+/// on whichever side (tried in random order) is navigable, walked back toward the agent to the
+/// first navigable point. Beside rather than behind, so the goal is usually in view.
 fn pass_goal(v: &FrameView<'_>, o: &ObjectInfo) -> Option<[f64; 3]> {
     let a = v.pose.position;
     let (dx, dz) = (o.center[0] - a[0], o.center[2] - a[2]);
@@ -597,9 +671,17 @@ fn pass_goal(v: &FrameView<'_>, o: &ObjectInfo) -> Option<[f64; 3]> {
         return None;
     }
     let (ux, uz) = (dx / len, dz / len);
-    let half_extent = 0.5 * (ux.abs() * o.size[0] + uz.abs() * o.size[2]);
-    let reach = half_extent + v.ctx.cfg.pass_beyond_m;
-    walk_to_navigable(v, [o.center[0] + ux * reach, o.center[2] + uz * reach], v.ctx.cfg.object_goal_max_offset_m)
+    let (nx, nz) = (-uz, ux);
+    let along = 0.5 * (ux.abs() * o.size[0] + uz.abs() * o.size[2]);
+    let across = 0.5 * (nx.abs() * o.size[0] + nz.abs() * o.size[2]);
+    let ahead = v.ctx.cfg.pass_beyond_m.min(along + 0.5);
+    let side_offset = across + 0.5;
+    let mut sides = [1.0, -1.0];
+    v.rng(&format!("pass_side:{}", o.id)).shuffle(&mut sides);
+    sides.iter().find_map(|s| {
+        let p = [o.center[0] + ux * ahead + s * nx * side_offset, o.center[2] + uz * ahead + s * nz * side_offset];
+        walk_to_navigable(v, p, v.ctx.cfg.object_goal_max_offset_m)
+    })
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -2,8 +2,8 @@
 //!
 //! Inputs: a frame's `bev` row and its candidate pool (`slots`, candidate 0 = anchor). Outputs:
 //! one `geodesic` row per retained slot (slot 0 = anchor, slots 1..K-1 = the first alternatives
-//! in rank order whose goals ground) and `rejects` rows for candidates that fail and for frames
-//! whose slots cannot all be filled.
+//! in rank order whose goals ground) and `rejects` rows for candidates that fail. A frame whose
+//! pool grounds fewer than K-1 alternatives keeps fewer slots.
 //!
 //! Per slot: the goal snaps to a cell reachable from the agent over M_eff (anchor: the farthest
 //! sample of the remaining sub-path, every res, before the path first leaves the reachable set,
@@ -99,26 +99,23 @@ pub fn geodesic_frame(
             // Slot 0 must be the anchor; an alternative before it (or a second anchor) is skipped.
             continue;
         }
-        let goal = if is_anchor { Ok(anchor_goal(cand, g, &s.reach)) } else { alternative_goal(cand, g, &s.reach, cfg.alternative_snap_radius_m) };
+        let goal =
+            if is_anchor { Ok(anchor_goal(cand, g, &s.reach)) } else { alternative_goal(cand, g, &s.reach, cfg.alternative_snap_radius_m) };
         match goal {
             Ok(goal) => out.rows.push(solve_slot(bev, cand, out.rows.len() as u8, goal, agent, g, cfg, s)),
-            Err(message) => out.rejects.push(reject(bev, split, Some(cand.candidate), ReasonCode::CandidateGoalUnreachable, message)),
+            Err(message) => out.rejects.push(reject(bev, split, cand.candidate, ReasonCode::CandidateGoalUnreachable, message)),
         }
-    }
-    if !out.rows.is_empty() && out.rows.len() < k_slots {
-        let message = format!("only {} of {k_slots} slots could be filled from {} candidates", out.rows.len(), candidates.len());
-        out.rejects.push(reject(bev, split, None, ReasonCode::SlotsUnfilled, message));
     }
     out
 }
 
-fn reject(bev: &BevRow, split: &str, candidate: Option<u16>, reason: ReasonCode, message: String) -> RejectRow {
+fn reject(bev: &BevRow, split: &str, candidate: u16, reason: ReasonCode, message: String) -> RejectRow {
     RejectRow {
         stage: NAME.to_string(),
         split: split.to_string(),
         episode_id: Some(bev.episode_id.clone()),
         frame_idx: Some(bev.frame_idx),
-        candidate,
+        candidate: Some(candidate),
         reason: reason.as_str().to_string(),
         message,
         file: None,
@@ -185,10 +182,9 @@ fn alternative_goal(cand: &SlotRow, g: &RasterGeometry, reach: &[bool], radius_m
     let goal = cand.goal_ego.map(f64::from);
     match nearest_reachable(goal, g, reach) {
         Some((i, d)) if d <= radius_m + 1e-9 => Ok(i),
-        Some((_, d)) => Err(format!(
-            "goal ({:.2}, {:.2}) m is {d:.2} m from the nearest reachable cell (limit {radius_m} m)",
-            goal[0], goal[1]
-        )),
+        Some((_, d)) => {
+            Err(format!("goal ({:.2}, {:.2}) m is {d:.2} m from the nearest reachable cell (limit {radius_m} m)", goal[0], goal[1]))
+        }
         None => Err("no reachable cell".into()),
     }
 }

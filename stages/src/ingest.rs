@@ -270,7 +270,11 @@ fn find_subinstructions(src: &EpisodeSources<'_>) -> Result<Vec<SubInstruction>,
     let instr = match ann.instructions.as_slice() {
         [only] if src.episode.instruction_id.is_some() => only,
         all => all.iter().find(|i| normalize_text(&i.text) == want).ok_or_else(|| {
-            reject(ReasonCode::InstructionNotAnnotated, "the episode's instruction_text matches none of the path's annotated instructions", file)
+            reject(
+                ReasonCode::InstructionNotAnnotated,
+                "the episode's instruction_text matches none of the path's annotated instructions",
+                file,
+            )
         })?,
     };
     instr.subs.clone().map_err(|m| reject(ReasonCode::ChunksInvalid, m, file))
@@ -286,10 +290,18 @@ fn check_replay_shape(replay: &[ReplayRow], actions: &[u8], file: &str) -> Resul
     }
     for (t, (row, &a)) in replay.iter().zip(actions).enumerate() {
         if row.frame_idx as usize != t {
-            return Err(reject(ReasonCode::FrameCountMismatch, format!("row {t} has frame_idx {} (frames must be 0, 1, 2, ...)", row.frame_idx), file));
+            return Err(reject(
+                ReasonCode::FrameCountMismatch,
+                format!("row {t} has frame_idx {} (frames must be 0, 1, 2, ...)", row.frame_idx),
+                file,
+            ));
         }
         if row.action != a {
-            return Err(reject(ReasonCode::GtInconsistent, format!("frame {t} records action {} but the GT action is {a}", row.action), file));
+            return Err(reject(
+                ReasonCode::GtInconsistent,
+                format!("frame {t} records action {} but the GT action is {a}", row.action),
+                file,
+            ));
         }
     }
     Ok(())
@@ -303,7 +315,11 @@ fn replay_pose(row: &ReplayRow, cfg: &IngestConfig, file: &str) -> Result<Pose, 
     let q = row.rotation.map(f);
     let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
     if (norm - 1.0).abs() > cfg.quaternion_norm_tolerance {
-        return Err(reject(ReasonCode::QuaternionNotUnit, format!("frame {} has a rotation quaternion of norm {norm:.6}", row.frame_idx), file));
+        return Err(reject(
+            ReasonCode::QuaternionNotUnit,
+            format!("frame {} has a rotation quaternion of norm {norm:.6}", row.frame_idx),
+            file,
+        ));
     }
     Ok(Pose { position: row.position.map(f), yaw_rad: yaw_from_quaternion(q) })
 }
@@ -354,7 +370,13 @@ pub struct Alignment {
 
 /// Aligns every frame pose of an episode (frame t observed before action t). `ends_with_stop`
 /// says the last frame is the STOP frame, which takes the last sub-instruction.
-pub fn align_episode(path: &[[f64; 3]], subs: &[SubInstruction], poses: &[Pose], ends_with_stop: bool, cfg: &IngestConfig) -> Vec<Alignment> {
+pub fn align_episode(
+    path: &[[f64; 3]],
+    subs: &[SubInstruction],
+    poses: &[Pose],
+    ends_with_stop: bool,
+    cfg: &IngestConfig,
+) -> Vec<Alignment> {
     let aligner = Aligner::new(path, subs, cfg);
     let mut state = AlignState::default();
     let last = poses.len().saturating_sub(1);
@@ -393,11 +415,7 @@ impl<'a> Aligner<'a> {
         let (segment, along_m, offset_m) = self.project(pose.position, st.segment);
         st.segment = segment;
         st.progress_m = st.progress_m.max(along_m);
-        let by_progress = self
-            .subs
-            .iter()
-            .position(|s| st.progress_m < self.arc_m[s.end_vp] - self.reach_m)
-            .unwrap_or(self.subs.len() - 1);
+        let by_progress = self.subs.iter().position(|s| st.progress_m < self.arc_m[s.end_vp] - self.reach_m).unwrap_or(self.subs.len() - 1);
         st.sub_idx = if first {
             0
         } else if final_stop {
@@ -405,7 +423,12 @@ impl<'a> Aligner<'a> {
         } else {
             st.sub_idx.max(by_progress)
         };
-        Alignment { sub_idx: st.sub_idx, progress_m: st.progress_m, path_offset_m: offset_m, subpath: self.remaining(st.progress_m, st.sub_idx) }
+        Alignment {
+            sub_idx: st.sub_idx,
+            progress_m: st.progress_m,
+            path_offset_m: offset_m,
+            subpath: self.remaining(st.progress_m, st.sub_idx),
+        }
     }
 
     /// Nearest point on segments `from..=from+lookahead`: (segment, arc length, distance).

@@ -17,8 +17,7 @@ pub struct NavIndex {
 
 impl NavIndex {
     pub fn new(mesh: &NavMesh, bucket_m: f64) -> Self {
-        let triangles: Vec<[[f64; 3]; 3]> =
-            mesh.triangles.iter().map(|t| t.map(|i| mesh.vertices[i as usize].map(f64::from))).collect();
+        let triangles: Vec<[[f64; 3]; 3]> = mesh.triangles.iter().map(|t| t.map(|i| mesh.vertices[i as usize].map(f64::from))).collect();
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
         for v in triangles.iter().flatten() {
             lo = [lo[0].min(v[0]), lo[1].min(v[2])];
@@ -47,7 +46,8 @@ impl NavIndex {
         let mut lists: Vec<Vec<u32>> = vec![Vec::new(); self.nx * self.nz];
         for (t, tri) in self.triangles.iter().enumerate() {
             let lo = [tri.iter().map(|v| v[0]).fold(f64::INFINITY, f64::min), tri.iter().map(|v| v[2]).fold(f64::INFINITY, f64::min)];
-            let hi = [tri.iter().map(|v| v[0]).fold(f64::NEG_INFINITY, f64::max), tri.iter().map(|v| v[2]).fold(f64::NEG_INFINITY, f64::max)];
+            let hi =
+                [tri.iter().map(|v| v[0]).fold(f64::NEG_INFINITY, f64::max), tri.iter().map(|v| v[2]).fold(f64::NEG_INFINITY, f64::max)];
             let (a, b) = self.bucket_range(lo, hi);
             for z in a[1]..=b[1] {
                 for x in a[0]..=b[0] {
@@ -127,8 +127,13 @@ mod tests {
     fn two_floors() -> NavMesh {
         NavMesh {
             vertices: vec![
-                [0.0, 0.0, 0.0], [4.0, 0.0, 0.0], [4.0, 0.0, 4.0], [0.0, 0.0, 4.0],
-                [0.0, 3.0, 0.0], [4.0, 3.0, 0.0], [4.0, 3.0, 4.0],
+                [0.0, 0.0, 0.0],
+                [4.0, 0.0, 0.0],
+                [4.0, 0.0, 4.0],
+                [0.0, 0.0, 4.0],
+                [0.0, 3.0, 0.0],
+                [4.0, 3.0, 0.0],
+                [4.0, 3.0, 4.0],
             ],
             triangles: vec![[0, 1, 2], [0, 2, 3], [4, 5, 6]],
         }

@@ -68,10 +68,12 @@ mod tests {
 
     #[test]
     fn draws_depend_only_on_the_key() {
-        let a: Vec<u64> = (0..5).map({
-            let mut r = KeyedRng::new(7, "ep1", 3, "family");
-            move |_| r.next_u64()
-        }).collect();
+        let a: Vec<u64> = (0..5)
+            .map({
+                let mut r = KeyedRng::new(7, "ep1", 3, "family");
+                move |_| r.next_u64()
+            })
+            .collect();
         let mut r = KeyedRng::new(7, "ep1", 3, "family");
         let b: Vec<u64> = (0..5).map(|_| r.next_u64()).collect();
         assert_eq!(a, b);

@@ -42,7 +42,13 @@ pub struct TargetsConfig {
 
 impl Default for TargetsConfig {
     fn default() -> Self {
-        Self { trajectory_points: 101, smoothing_sigma_samples: 1.5, lookahead_m: 1.0, forward_threshold_deg: 15.0, stop_path_length_m: 0.01 }
+        Self {
+            trajectory_points: 101,
+            smoothing_sigma_samples: 1.5,
+            lookahead_m: 1.0,
+            forward_threshold_deg: 15.0,
+            stop_path_length_m: 0.01,
+        }
     }
 }
 

@@ -17,28 +17,15 @@ pub fn phrases(family: Family) -> &'static [&'static str] {
             "stop near the {o}",
             "go over to the {o}",
         ],
-        Family::PassObject => &[
-            "walk past the {o}",
-            "go past the {o}",
-            "continue past the {o}",
-            "pass the {o}",
-            "walk by the {o}",
-            "keep going past the {o}",
-        ],
-        Family::EnterRegion => &[
-            "enter the {r}",
-            "go into the {r}",
-            "walk into the {r}",
-            "step into the {r}",
-            "head into the {r}",
-            "head out into the {r}",
-        ],
-        Family::TurnIntoRegion => &[
-            "turn {side} into the {r}",
-            "bear {side} into the {r}",
-            "veer {side} into the {r}",
-            "turn {side} and enter the {r}",
-        ],
+        Family::PassObject => {
+            &["walk past the {o}", "go past the {o}", "continue past the {o}", "pass the {o}", "walk by the {o}", "keep going past the {o}"]
+        }
+        Family::EnterRegion => {
+            &["enter the {r}", "go into the {r}", "walk into the {r}", "step into the {r}", "head into the {r}", "head out into the {r}"]
+        }
+        Family::TurnIntoRegion => {
+            &["turn {side} into the {r}", "bear {side} into the {r}", "veer {side} into the {r}", "turn {side} and enter the {r}"]
+        }
         Family::ExitEnterRegion => &[
             "leave the {cur} and enter the {r}",
             "exit the {cur} and go into the {r}",

@@ -1,6 +1,8 @@
 //! Stages 4-6 on hand-made BEV rasters whose answers are known: open floor, a wall between agent
 //! and goal, a stop-snapped approach, and turn bucketing.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use cofls_kernels::edt::Edt;
 use cofls_schemas::{mask_bits, BevRow, GeodesicRow, RasterGeometry, SlotRow};
 use cofls_stages::field::{velocity_field, FieldConfig, FieldScratch};
@@ -202,7 +204,12 @@ fn alternatives_ground_in_rank_order_and_failures_are_rejected() {
     let eff = walled(&g);
     // Candidate 1's goal lies in the middle of the wall (0.15 m deep): still within 0.5 m of a
     // reachable cell; candidate 2's is 1 m outside the raster; candidate 3 grounds.
-    let slots = [slot(0, "anchor", [3.0, 0.0], false), slot(1, "pass_object", [2.0, 0.0], false), slot(2, "enter_region", [1.0, 7.0], false), slot(3, "enter_region", [1.0, 1.0], false)];
+    let slots = [
+        slot(0, "anchor", [3.0, 0.0], false),
+        slot(1, "pass_object", [2.0, 0.0], false),
+        slot(2, "enter_region", [1.0, 7.0], false),
+        slot(3, "enter_region", [1.0, 1.0], false),
+    ];
     let bev = bev_from_eff(&g, &eff);
     let out = geodesic_frame(&bev, &slots, "s", 3, &g, &GeodesicConfig::default(), &mut GeodesicScratch::default());
     let cands: Vec<u16> = out.rows.iter().map(|r| r.candidate).collect();

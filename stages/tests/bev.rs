@@ -1,5 +1,7 @@
 //! The BEV stage on a flat navmesh and synthetic depth images with known answers.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use cofls_bundle::meta::{BundleMeta, Source};
 use cofls_bundle::navmesh::NavMesh;
 use cofls_schemas::{mask_bits, FrameRow, RasterGeometry};

@@ -1,6 +1,8 @@
 //! Pose reconstruction and sub-instruction alignment on real R2R-CE val_seen episodes, GT actions
 //! and FG-R2R annotations (tests/fixtures/real, copied from the public releases).
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::path::PathBuf;
 
 use cofls_bundle::subinstr::{normalize_text, read_fgr2r};

@@ -9,10 +9,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use cofls_synth::{
-    write_bundle_from_episodes, write_synthetic_bundle, FromEpisodesOptions, SynthOptions,
-    SynthReport,
-};
+use cofls_synth::{write_bundle_from_episodes, write_synthetic_bundle, FromEpisodesOptions, SynthOptions, SynthReport};
 
 const USAGE: &str = "usage: synth_timing <out_dir> [scenes episodes [seed]] | <out_dir> from <episodes_dir> <split> [limit]";
 

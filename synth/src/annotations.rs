@@ -76,11 +76,7 @@ fn episode_json(p: &Planned, n: usize, scene: &Scene, dataset: Dataset, vocab: &
 }
 
 fn vocab_json(vocab: &[String]) -> Value {
-    let index: serde_json::Map<String, Value> = vocab
-        .iter()
-        .enumerate()
-        .map(|(i, w)| (w.clone(), json!(i)))
-        .collect();
+    let index: serde_json::Map<String, Value> = vocab.iter().enumerate().map(|(i, w)| (w.clone(), json!(i))).collect();
     json!({
         "word_list": vocab,
         "word2idx_dict": index,
@@ -108,16 +104,8 @@ fn r2r_heading(yaw_rad: f64) -> f64 {
 }
 
 fn fgr2r_json(p: &Planned, n: usize, scene: &Scene) -> Value {
-    let tokens: Vec<Vec<Vec<String>>> = p
-        .instructions
-        .iter()
-        .map(|i| i.subs.iter().map(|s| s.tokens.clone()).collect())
-        .collect();
-    let chunks: Vec<Vec<[usize; 2]>> = p
-        .instructions
-        .iter()
-        .map(|i| i.subs.iter().map(|s| [s.start + 1, s.end + 1]).collect())
-        .collect();
+    let tokens: Vec<Vec<Vec<String>>> = p.instructions.iter().map(|i| i.subs.iter().map(|s| s.tokens.clone()).collect()).collect();
+    let chunks: Vec<Vec<[usize; 2]>> = p.instructions.iter().map(|i| i.subs.iter().map(|s| [s.start + 1, s.end + 1]).collect()).collect();
     json!({
         "distance": (p.geodesic_m * 100.0).round() / 100.0,
         "scan": scene.name,
@@ -152,19 +140,14 @@ pub(crate) fn write_annotations(
     ctxs: &[PreparedScene],
 ) -> Result<(), SynthError> {
     let vocab = language::vocabulary();
-    let episodes: Vec<Value> = planned
-        .iter()
-        .map(|(n, p)| episode_json(p, *n, &ctxs[p.scene].scene, opts.dataset, &vocab))
-        .collect();
+    let episodes: Vec<Value> = planned.iter().map(|(n, p)| episode_json(p, *n, &ctxs[p.scene].scene, opts.dataset, &vocab)).collect();
     let root = match opts.dataset {
         Dataset::R2r => json!({"episodes": episodes, "instruction_vocab": vocab_json(&vocab)}),
         Dataset::Rxr => json!({"episodes": episodes}),
     };
     output::write_json_gz(&layout.episodes(&opts.split), &root)?;
-    let gt: serde_json::Map<String, Value> = planned
-        .iter()
-        .map(|(n, p)| (n.to_string(), gt_json(p, ctxs[p.scene].scene.floor_y)))
-        .collect();
+    let gt: serde_json::Map<String, Value> =
+        planned.iter().map(|(n, p)| (n.to_string(), gt_json(p, ctxs[p.scene].scene.floor_y))).collect();
     output::write_json_gz(&layout.gt(&opts.split), &Value::Object(gt))?;
     let sub: Vec<Value> = planned
         .iter()

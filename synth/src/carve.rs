@@ -46,10 +46,7 @@ pub(crate) struct CarveInput {
 fn seeds(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
     let mut out: Vec<[f64; 2]> = Vec::new();
     for p in points {
-        if out
-            .iter()
-            .all(|s| crate::path::dist2(*s, *p) >= SEED_MERGE_M)
-        {
+        if out.iter().all(|s| crate::path::dist2(*s, *p) >= SEED_MERGE_M) {
             out.push(*p);
         }
     }
@@ -76,11 +73,8 @@ fn grid_around(input: &CarveInput) -> Grid {
 fn corridor_mask(grid: &Grid, polylines: &[Vec<[f64; 2]>], half_width_m: f64) -> Vec<bool> {
     let mut mask = vec![false; grid.len()];
     for line in polylines {
-        let segments: Vec<([f64; 2], [f64; 2])> = if line.len() == 1 {
-            vec![(line[0], line[0])]
-        } else {
-            line.windows(2).map(|w| (w[0], w[1])).collect()
-        };
+        let segments: Vec<([f64; 2], [f64; 2])> =
+            if line.len() == 1 { vec![(line[0], line[0])] } else { line.windows(2).map(|w| (w[0], w[1])).collect() };
         for (a, b) in segments {
             for (i, j) in grid.cells_near_segment(a, b, half_width_m) {
                 mask[grid.idx(i, j)] = true;
@@ -92,15 +86,10 @@ fn corridor_mask(grid: &Grid, polylines: &[Vec<[f64; 2]>], half_width_m: f64) ->
 
 /// A room rectangle around a seed, containing it at least 1 m from every side.
 fn room_rect(grid: &Grid, seed: [f64; 2], rng: &mut KeyedRng) -> CellRect {
-    let (w, d) = (
-        rng.range_f64(ROOM_M.0, ROOM_M.1),
-        rng.range_f64(ROOM_M.0, ROOM_M.1),
-    );
+    let (w, d) = (rng.range_f64(ROOM_M.0, ROOM_M.1), rng.range_f64(ROOM_M.0, ROOM_M.1));
     let x0 = seed[0] - rng.range_f64(1.0, w - 1.0);
     let z0 = seed[1] - rng.range_f64(1.0, d - 1.0);
-    let to_cell = |v: f64, o: f64, n: usize| {
-        (((v - o) / grid.cell_m).round().max(0.0) as usize).clamp(BORDER_CELLS, n - BORDER_CELLS)
-    };
+    let to_cell = |v: f64, o: f64, n: usize| (((v - o) / grid.cell_m).round().max(0.0) as usize).clamp(BORDER_CELLS, n - BORDER_CELLS);
     CellRect {
         i0: to_cell(x0, grid.origin_x, grid.nx),
         j0: to_cell(z0, grid.origin_z, grid.nz),
@@ -110,39 +99,22 @@ fn room_rect(grid: &Grid, seed: [f64; 2], rng: &mut KeyedRng) -> CellRect {
 }
 
 fn nearest_seed(p: [f64; 2], seeds: &[[f64; 2]]) -> usize {
-    seeds
-        .iter()
-        .enumerate()
-        .map(|(k, s)| (crate::path::dist2(p, *s), k))
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map_or(0, |(_, k)| k)
+    seeds.iter().enumerate().map(|(k, s)| (crate::path::dist2(p, *s), k)).min_by(|a, b| a.0.total_cmp(&b.0)).map_or(0, |(_, k)| k)
 }
 
 /// Carves the scene of one scan at floor height `floor_y`.
-pub(crate) fn carve(
-    name: &str,
-    floor_y: f64,
-    input: &CarveInput,
-    seed: u64,
-    agent_height_m: f64,
-) -> Result<Scene, IdsExhausted> {
+pub(crate) fn carve(name: &str, floor_y: f64, input: &CarveInput, seed: u64, agent_height_m: f64) -> Result<Scene, IdsExhausted> {
     let scan_key = key_of_str(name);
     let mut rng = KeyedRng::new(seed, scan_key, 0, Purpose::CarveRooms);
     let grid = grid_around(input);
     let half_width_m = rng.range_f64(HALF_WIDTH_M.0, HALF_WIDTH_M.1);
     let mut corridor = corridor_mask(&grid, &input.polylines, half_width_m);
     let disks: Vec<Vec<[f64; 2]>> = input.points.iter().map(|p| vec![*p]).collect();
-    for (c, d) in corridor
-        .iter_mut()
-        .zip(corridor_mask(&grid, &disks, POINT_CLEARANCE_M))
-    {
+    for (c, d) in corridor.iter_mut().zip(corridor_mask(&grid, &disks, POINT_CLEARANCE_M)) {
         *c |= d;
     }
     let seeds = seeds(&input.ref_points);
-    let rooms: Vec<CellRect> = seeds
-        .iter()
-        .map(|s| room_rect(&grid, *s, &mut rng))
-        .collect();
+    let rooms: Vec<CellRect> = seeds.iter().map(|s| room_rect(&grid, *s, &mut rng)).collect();
     let mut free = corridor.clone();
     for r in &rooms {
         for (i, j) in r.cells() {
@@ -160,15 +132,7 @@ pub(crate) fn carve(
     assign_regions(&mut scene, &free, &seeds, &region_ids);
     build_outer_walls(&mut scene, &free);
     build_region_walls(&mut scene, &free, &corridor);
-    furnish(
-        &mut scene,
-        &rooms,
-        &region_ids,
-        &corridor,
-        seed,
-        scan_key,
-        agent_height_m,
-    )?;
+    furnish(&mut scene, &rooms, &region_ids, &corridor, seed, scan_key, agent_height_m)?;
     Ok(scene)
 }
 
@@ -223,15 +187,13 @@ fn build_region_walls(scene: &mut Scene, free: &[bool], corridor: &[bool]) {
                 continue;
             }
             let r = g.cells[k].region;
-            let boundary = [(0isize, -1isize), (0, 1), (-1, 0), (1, 0)]
-                .iter()
-                .any(|&(di, dj)| {
-                    let (a, b) = (i as isize + di, j as isize + dj);
-                    a >= 0 && b >= 0 && (a as usize) < g.nx && (b as usize) < g.nz && {
-                        let n = g.idx(a as usize, b as usize);
-                        free[n] && g.cells[n].region != r
-                    }
-                });
+            let boundary = [(0isize, -1isize), (0, 1), (-1, 0), (1, 0)].iter().any(|&(di, dj)| {
+                let (a, b) = (i as isize + di, j as isize + dj);
+                a >= 0 && b >= 0 && (a as usize) < g.nx && (b as usize) < g.nz && {
+                    let n = g.idx(a as usize, b as usize);
+                    free[n] && g.cells[n].region != r
+                }
+            });
             if boundary {
                 walls.push((i, j));
             }
@@ -266,29 +228,11 @@ fn furnish(
     let allowed = |i: usize, j: usize| !keep_out[j * g.nx + i];
     for (k, (rect, &region)) in rooms.iter().zip(region_ids).enumerate() {
         let mut rng = KeyedRng::new(seed, scan_key, k as u64, Purpose::CarveFurniture);
-        let cells: Vec<(usize, usize)> = rect
-            .cells()
-            .filter(|&(i, j)| g.cell(i, j).region == region)
-            .collect();
-        let category = scene
-            .region(region)
-            .map(|r| r.category.clone())
-            .unwrap_or_default();
-        let area = RoomArea {
-            region,
-            allowed: &allowed,
-            free_anchors: &cells,
-        };
+        let cells: Vec<(usize, usize)> = rect.cells().filter(|&(i, j)| g.cell(i, j).region == region).collect();
+        let category = scene.region(region).map(|r| r.category.clone()).unwrap_or_default();
+        let area = RoomArea { region, allowed: &allowed, free_anchors: &cells };
         // The corridor is kept out, so no item can block the path: accept every item.
-        furnish::furnish_room(
-            scene,
-            &category,
-            &cells,
-            &area,
-            &mut rng,
-            &mut |_| true,
-            agent_height_m,
-        )?;
+        furnish::furnish_room(scene, &category, &cells, &area, &mut rng, &mut |_| true, agent_height_m)?;
     }
     Ok(())
 }
@@ -303,9 +247,7 @@ pub(crate) fn smooth_polyline(points: &[[f64; 2]], half_window: usize) -> Vec<[f
             }
             let (lo, hi) = (k.saturating_sub(half_window), (k + half_window).min(n - 1));
             let m = (hi - lo + 1) as f64;
-            let sum = points[lo..=hi]
-                .iter()
-                .fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
+            let sum = points[lo..=hi].iter().fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
             [sum[0] / m, sum[1] / m]
         })
         .collect()
@@ -317,13 +259,7 @@ pub(crate) fn distance_to_paths(input: &CarveInput, p: [f64; 2]) -> f64 {
     input
         .polylines
         .iter()
-        .flat_map(|l| {
-            if l.len() == 1 {
-                vec![(l[0], l[0])]
-            } else {
-                l.windows(2).map(|w| (w[0], w[1])).collect()
-            }
-        })
+        .flat_map(|l| if l.len() == 1 { vec![(l[0], l[0])] } else { l.windows(2).map(|w| (w[0], w[1])).collect() })
         .map(|(a, b)| crate::grid::point_segment_distance(p, a, b))
         .fold(f64::INFINITY, f64::min)
 }
@@ -336,15 +272,9 @@ mod tests {
 
     #[test]
     fn carved_paths_stay_walkable_and_rooms_are_furnished() {
-        let line: Vec<[f64; 2]> = (0..30)
-            .map(|k| [10.0 + 0.25 * k as f64, -3.0 + 0.1 * k as f64])
-            .collect();
+        let line: Vec<[f64; 2]> = (0..30).map(|k| [10.0 + 0.25 * k as f64, -3.0 + 0.1 * k as f64]).collect();
         let refs = vec![line[0], line[10], line[20], line[29]];
-        let input = CarveInput {
-            polylines: vec![line.clone(), refs.clone()],
-            points: line.clone(),
-            ref_points: refs,
-        };
+        let input = CarveInput { polylines: vec![line.clone(), refs.clone()], points: line.clone(), ref_points: refs };
         let scene = carve("scanA", 0.17, &input, 3, 1.5).unwrap();
         let walkable = walk::walkable_mask(&scene.grid, 0.18, 1.5);
         for p in &line {
@@ -353,11 +283,7 @@ mod tests {
             assert_ne!(scene.grid.cells[k].region, 0);
         }
         assert!(scene.regions.len() >= 2);
-        let furniture = scene
-            .objects
-            .iter()
-            .filter(|o| o.kind == crate::scene::ObjectKind::Furniture)
-            .count();
+        let furniture = scene.objects.iter().filter(|o| o.kind == crate::scene::ObjectKind::Furniture).count();
         assert!(furniture >= 3, "{furniture}");
         // No solid lies within the corridor.
         for j in 0..scene.grid.nz {

@@ -23,37 +23,17 @@ pub enum SynthError {
     #[error("no file named {name} anywhere under the episodes directory: {}", dir.display())]
     InputMissing { name: String, dir: PathBuf },
     #[error("{name} found {count} times under the episodes directory (keep one): {}", dir.display())]
-    InputAmbiguous {
-        name: String,
-        count: usize,
-        dir: PathBuf,
-    },
+    InputAmbiguous { name: String, count: usize, dir: PathBuf },
     #[error("scene {scene} needs more than 65535 semantic ids")]
     TooManyObjects { scene: String },
     #[error("could not plan episode {index} of scene {scene} ({reason})")]
-    Planning {
-        scene: String,
-        index: usize,
-        reason: String,
-    },
+    Planning { scene: String, index: usize, reason: String },
     #[error("cannot encode {what} ({message}): {}", path.display())]
-    Encode {
-        what: &'static str,
-        message: String,
-        path: PathBuf,
-    },
+    Encode { what: &'static str, message: String, path: PathBuf },
 }
 
 impl SynthError {
-    pub(crate) fn io(
-        action: &'static str,
-        path: impl Into<PathBuf>,
-        source: std::io::Error,
-    ) -> Self {
-        Self::Io {
-            action,
-            path: path.into(),
-            source,
-        }
+    pub(crate) fn io(action: &'static str, path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Self::Io { action, path: path.into(), source }
     }
 }

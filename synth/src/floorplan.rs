@@ -39,35 +39,17 @@ pub(crate) struct Door {
 
 impl Door {
     pub(crate) fn centre(&self) -> (usize, usize) {
-        (
-            (self.rect.i0 + self.rect.i1) / 2,
-            (self.rect.j0 + self.rect.j1) / 2,
-        )
+        ((self.rect.i0 + self.rect.i1) / 2, (self.rect.j0 + self.rect.j1) / 2)
     }
 
     fn approach(&self, reach: usize, side: usize, grid: &Grid) -> CellRect {
         let r = self.rect;
         let (i0, j0, i1, j1) = if self.along_x {
-            (
-                r.i0.saturating_sub(side),
-                r.j0.saturating_sub(reach),
-                r.i1 + side,
-                r.j1 + reach,
-            )
+            (r.i0.saturating_sub(side), r.j0.saturating_sub(reach), r.i1 + side, r.j1 + reach)
         } else {
-            (
-                r.i0.saturating_sub(reach),
-                r.j0.saturating_sub(side),
-                r.i1 + reach,
-                r.j1 + side,
-            )
+            (r.i0.saturating_sub(reach), r.j0.saturating_sub(side), r.i1 + reach, r.j1 + side)
         };
-        CellRect {
-            i0,
-            j0,
-            i1: i1.min(grid.nx),
-            j1: j1.min(grid.nz),
-        }
+        CellRect { i0, j0, i1: i1.min(grid.nx), j1: j1.min(grid.nz) }
     }
 }
 
@@ -99,53 +81,30 @@ fn row_counts(rng: &mut KeyedRng) -> (usize, usize) {
 }
 
 /// Lays out the room rectangles: (top row, hallway, bottom row) in cells, and the grid size.
-fn layout(rng: &mut KeyedRng) -> (Vec<CellRect>, CellRect, Vec<CellRect>, usize, usize) {
+fn layout(rng: &mut KeyedRng, room_scale: f64) -> (Vec<CellRect>, CellRect, Vec<CellRect>, usize, usize) {
     let (n_top, n_bottom) = row_counts(rng);
-    let widths_m = |rng: &mut KeyedRng, n: usize| {
-        (0..n)
-            .map(|_| rng.range_f64(3.0, 4.8))
-            .collect::<Vec<f64>>()
-    };
+    let widths_m = |rng: &mut KeyedRng, n: usize| (0..n).map(|_| room_scale * rng.range_f64(3.0, 4.8)).collect::<Vec<f64>>();
     let top_w = widths_m(rng, n_top);
     let bottom_w = widths_m(rng, n_bottom);
     let width = cells(top_w.iter().sum::<f64>().max(bottom_w.iter().sum::<f64>()));
-    let (d_top, d_hall, d_bottom) = (
-        cells(rng.range_f64(3.2, 4.6)),
-        cells(rng.range_f64(1.5, 2.1)),
-        cells(rng.range_f64(3.2, 4.6)),
-    );
+    let (d_top, d_hall, d_bottom) =
+        (cells(room_scale * rng.range_f64(3.2, 4.6)), cells(rng.range_f64(1.5, 2.1)), cells(room_scale * rng.range_f64(3.2, 4.6)));
     let (x0, z0) = (MARGIN_CELLS, MARGIN_CELLS);
     let row = |parts: Vec<usize>, j0: usize, j1: usize| {
         let mut i = x0;
         parts
             .into_iter()
             .map(|w| {
-                let r = CellRect {
-                    i0: i,
-                    j0,
-                    i1: i + w,
-                    j1,
-                };
+                let r = CellRect { i0: i, j0, i1: i + w, j1 };
                 i += w;
                 r
             })
             .collect::<Vec<_>>()
     };
     let top = row(partition(width, &top_w), z0, z0 + d_top);
-    let hall = CellRect {
-        i0: x0,
-        j0: z0 + d_top,
-        i1: x0 + width,
-        j1: z0 + d_top + d_hall,
-    };
+    let hall = CellRect { i0: x0, j0: z0 + d_top, i1: x0 + width, j1: z0 + d_top + d_hall };
     let bottom = row(partition(width, &bottom_w), hall.j1, hall.j1 + d_bottom);
-    (
-        top,
-        hall,
-        bottom,
-        width + 2 * MARGIN_CELLS,
-        d_top + d_hall + d_bottom + 2 * MARGIN_CELLS,
-    )
+    (top, hall, bottom, width + 2 * MARGIN_CELLS, d_top + d_hall + d_bottom + 2 * MARGIN_CELLS)
 }
 
 /// Fills a room's cells with its region and makes its boundary ring a wall.
@@ -163,21 +122,13 @@ fn build_room(scene: &mut Scene, rect: CellRect, region: u16) {
 /// The building's outer ring: one more wall cell outside every exterior wall, owned by the
 /// room it backs.
 fn build_outer_ring(scene: &mut Scene, building: CellRect) {
-    let (i0, j0, i1, j1) = (
-        building.i0 - 1,
-        building.j0 - 1,
-        building.i1 + 1,
-        building.j1 + 1,
-    );
+    let (i0, j0, i1, j1) = (building.i0 - 1, building.j0 - 1, building.i1 + 1, building.j1 + 1);
     for j in j0..j1 {
         for i in i0..i1 {
             if building.contains(i, j) {
                 continue;
             }
-            let inner = (
-                i.clamp(building.i0, building.i1 - 1),
-                j.clamp(building.j0, building.j1 - 1),
-            );
+            let inner = (i.clamp(building.i0, building.i1 - 1), j.clamp(building.j0, building.j1 - 1));
             let region = scene.grid.cell(inner.0, inner.1).region;
             scene.grid.cell_mut(i, j).region = region;
             scene.set_wall(i, j, 0.0);
@@ -207,19 +158,9 @@ fn open_door(
     }
     let start = rng.range_usize(lo, hi);
     let rect = if along_x {
-        CellRect {
-            i0: start,
-            j0: edge - 1,
-            i1: start + width,
-            j1: edge + 1,
-        }
+        CellRect { i0: start, j0: edge - 1, i1: start + width, j1: edge + 1 }
     } else {
-        CellRect {
-            i0: edge - 1,
-            j0: start,
-            i1: edge + 1,
-            j1: start + width,
-        }
+        CellRect { i0: edge - 1, j0: start, i1: edge + 1, j1: start + width }
     };
     for (i, j) in rect.cells() {
         scene.set_wall(i, j, lintel_m);
@@ -228,33 +169,18 @@ fn open_door(
 }
 
 fn is_open_plan(category: &str) -> bool {
-    matches!(
-        category,
-        "living room" | "dining room" | "kitchen" | "family room/lounge"
-    )
+    matches!(category, "living room" | "dining room" | "kitchen" | "family room/lounge")
 }
 
 /// Doorways: every room onto the hallway, some row neighbours to each other.
-fn open_doors(
-    scene: &mut Scene,
-    rng: &mut KeyedRng,
-    rooms: &[Room],
-    hall: CellRect,
-    top_count: usize,
-) -> Vec<Door> {
+fn open_doors(scene: &mut Scene, rng: &mut KeyedRng, rooms: &[Room], hall: CellRect, top_count: usize) -> Vec<Door> {
     let mut doors = Vec::new();
     for (k, room) in rooms.iter().enumerate() {
         let r = room.rect;
-        let category = scene
-            .region(room.region)
-            .map(|x| x.category.clone())
-            .unwrap_or_default();
+        let category = scene.region(room.region).map(|x| x.category.clone()).unwrap_or_default();
         let wide = is_open_plan(&category) && rng.chance(0.5);
         let (width_m, lintel) = if wide {
-            (
-                rng.range_f64(1.8, 2.4).min(r.width() as f64 * CELL_M - 1.0),
-                WIDE_LINTEL_M,
-            )
+            (rng.range_f64(1.8, 2.4).min(r.width() as f64 * CELL_M - 1.0), WIDE_LINTEL_M)
         } else {
             (rng.range_f64(0.9, 1.2), LINTEL_M)
         };
@@ -277,13 +203,7 @@ fn open_doors(
 }
 
 /// Whether the walkable network still joins every doorway and leaves each room usable.
-fn network_ok(
-    scene: &Scene,
-    rooms: &[Room],
-    doors: &[Door],
-    radius_m: f64,
-    agent_height_m: f64,
-) -> bool {
+fn network_ok(scene: &Scene, rooms: &[Room], doors: &[Door], radius_m: f64, agent_height_m: f64) -> bool {
     let walkable = walk::walkable_mask(&scene.grid, radius_m, agent_height_m);
     let g = &scene.grid;
     let Some(first) = doors.first() else {
@@ -306,11 +226,7 @@ fn network_ok(
     // Each room keeps at least a third of its floor reachable.
     rooms.iter().all(|room| {
         let total = room.rect.cells().count();
-        let ok = room
-            .rect
-            .cells()
-            .filter(|&(i, j)| reached[g.idx(i, j)])
-            .count();
+        let ok = room.rect.cells().filter(|&(i, j)| reached[g.idx(i, j)]).count();
         3 * ok >= total
     })
 }
@@ -343,8 +259,9 @@ pub(crate) fn generate(
     scene_index: u64,
     radius_m: f64,
     agent_height_m: f64,
+    room_scale: f64,
 ) -> Result<Scene, IdsExhausted> {
-    build(name, seed, scene_index, radius_m, agent_height_m).map(|(scene, _, _)| scene)
+    build(name, seed, scene_index, radius_m, agent_height_m, room_scale).map(|(scene, _, _)| scene)
 }
 
 /// A generated scene with its rooms and doorways.
@@ -354,9 +271,10 @@ fn build(
     scene_index: u64,
     radius_m: f64,
     agent_height_m: f64,
+    room_scale: f64,
 ) -> Result<(Scene, Vec<Room>, Vec<Door>), IdsExhausted> {
     let mut rng = KeyedRng::new(seed, scene_index, 0, Purpose::FloorPlan);
-    let (top, hall, bottom, nx, nz) = layout(&mut rng);
+    let (top, hall, bottom, nx, nz) = layout(&mut rng, room_scale);
     // Whole-cell offsets keep grid corners identical however the scene is placed.
     let origin_x = -((nx / 2 + rng.below(40)) as f64) * CELL_M;
     let origin_z = -((nz / 2 + rng.below(40)) as f64) * CELL_M;
@@ -364,44 +282,21 @@ fn build(
 
     let mut names: Vec<&str> = ROOM_NAMES.to_vec();
     rng.shuffle(&mut names);
-    let hall_name = if rng.chance(0.7) {
-        CONNECTOR_NAMES[0]
-    } else {
-        CONNECTOR_NAMES[1]
-    };
+    let hall_name = if rng.chance(0.7) { CONNECTOR_NAMES[0] } else { CONNECTOR_NAMES[1] };
     let mut rooms = Vec::new();
     for (k, rect) in top.iter().chain(&bottom).enumerate() {
         let region = scene.add_region(names[k % names.len()])?;
         build_room(&mut scene, *rect, region);
-        rooms.push(Room {
-            region,
-            rect: *rect,
-        });
+        rooms.push(Room { region, rect: *rect });
     }
     let hall_region = scene.add_region(hall_name)?;
     build_room(&mut scene, hall, hall_region);
-    let building = CellRect {
-        i0: hall.i0,
-        j0: top[0].j0,
-        i1: hall.i1,
-        j1: bottom[0].j1,
-    };
+    let building = CellRect { i0: hall.i0, j0: top[0].j0, i1: hall.i1, j1: bottom[0].j1 };
     build_outer_ring(&mut scene, building);
     let doors = open_doors(&mut scene, &mut rng, &rooms, hall, top.len());
-    rooms.push(Room {
-        region: hall_region,
-        rect: hall,
-    });
+    rooms.push(Room { region: hall_region, rect: hall });
 
-    furnish_all(
-        &mut scene,
-        &rooms,
-        &doors,
-        seed,
-        scene_index,
-        radius_m,
-        agent_height_m,
-    )?;
+    furnish_all(&mut scene, &rooms, &doors, seed, scene_index, radius_m, agent_height_m)?;
     Ok((scene, rooms, doors))
 }
 
@@ -426,40 +321,15 @@ fn furnish_all(
     for (k, room) in rooms.iter().enumerate() {
         let mut rng = KeyedRng::new(seed, scene_index, k as u64, Purpose::Furniture);
         let r = room.rect;
-        let interior: Vec<(usize, usize)> = CellRect {
-            i0: r.i0 + 1,
-            j0: r.j0 + 1,
-            i1: r.i1 - 1,
-            j1: r.j1 - 1,
-        }
-        .cells()
-        .collect();
+        let interior: Vec<(usize, usize)> = CellRect { i0: r.i0 + 1, j0: r.j0 + 1, i1: r.i1 - 1, j1: r.j1 - 1 }.cells().collect();
         // Free-standing items keep 0.7 m from the walls.
         let m = cells(0.7);
-        let free_anchors: Vec<(usize, usize)> = interior
-            .iter()
-            .copied()
-            .filter(|&(i, j)| i >= r.i0 + m && i + m < r.i1 && j >= r.j0 + m && j + m < r.j1)
-            .collect();
-        let category = scene
-            .region(room.region)
-            .map(|x| x.category.clone())
-            .unwrap_or_default();
-        let area = RoomArea {
-            region: room.region,
-            allowed: &allowed,
-            free_anchors: &free_anchors,
-        };
+        let free_anchors: Vec<(usize, usize)> =
+            interior.iter().copied().filter(|&(i, j)| i >= r.i0 + m && i + m < r.i1 && j >= r.j0 + m && j + m < r.j1).collect();
+        let category = scene.region(room.region).map(|x| x.category.clone()).unwrap_or_default();
+        let area = RoomArea { region: room.region, allowed: &allowed, free_anchors: &free_anchors };
         let mut accept = |s: &Scene| network_ok(s, rooms, doors, radius_m, agent_height_m);
-        furnish::furnish_room(
-            scene,
-            &category,
-            &interior,
-            &area,
-            &mut rng,
-            &mut accept,
-            agent_height_m,
-        )?;
+        furnish::furnish_room(scene, &category, &interior, &area, &mut rng, &mut accept, agent_height_m)?;
     }
     Ok(())
 }
@@ -473,29 +343,19 @@ mod tests {
     #[test]
     fn floor_plans_are_connected_furnished_and_deterministic() {
         for scene_index in 0..4 {
-            let (scene, rooms, doors) = build("s", 11, scene_index, 0.18, 1.5).unwrap();
-            let again = generate("s", 11, scene_index, 0.18, 1.5).unwrap();
+            let (scene, rooms, doors) = build("s", 11, scene_index, 0.18, 1.5, 1.0).unwrap();
+            let again = generate("s", 11, scene_index, 0.18, 1.5, 1.0).unwrap();
             assert_eq!(scene.grid.cells, again.grid.cells);
             assert!((3..=6).contains(&scene.regions.len()));
             assert!(network_ok(&scene, &rooms, &doors, 0.18, 1.5));
             assert!(doors.len() + 1 >= rooms.len(), "every room has a door");
-            let furniture: Vec<_> = scene
-                .objects
-                .iter()
-                .filter(|o| o.kind == ObjectKind::Furniture)
-                .collect();
-            assert!(
-                furniture.len() >= 2 * rooms.len(),
-                "{} items",
-                furniture.len()
-            );
-            assert!(furniture
-                .iter()
-                .all(|o| crate::palette::ALLOWED_OBJECT_CATEGORIES.contains(&o.category.as_str())));
+            let furniture: Vec<_> = scene.objects.iter().filter(|o| o.kind == ObjectKind::Furniture).collect();
+            assert!(furniture.len() >= 2 * rooms.len(), "{} items", furniture.len());
+            assert!(furniture.iter().all(|o| crate::palette::ALLOWED_OBJECT_CATEGORIES.contains(&o.category.as_str())));
             scene.semantics().validate().unwrap();
         }
-        let a = generate("s", 11, 0, 0.18, 1.5).unwrap();
-        let b = generate("s", 12, 0, 0.18, 1.5).unwrap();
+        let a = generate("s", 11, 0, 0.18, 1.5, 1.0).unwrap();
+        let b = generate("s", 12, 0, 0.18, 1.5, 1.0).unwrap();
         assert_ne!(a.grid.cells, b.grid.cells);
     }
 }

@@ -13,10 +13,7 @@ pub(crate) enum Placement {
     /// Stands on the floor with its back against a wall.
     Wall,
     /// Hangs on a wall between a bottom and a top height (ranges in metres).
-    Hung {
-        bottom_m: (f64, f64),
-        top_m: (f64, f64),
-    },
+    Hung { bottom_m: (f64, f64), top_m: (f64, f64) },
     /// Stands on the floor away from the walls.
     Free,
     /// Stands next to the last table placed in the room (chairs).
@@ -46,301 +43,74 @@ const fn spec(
     placement: Placement,
     count: (usize, usize),
 ) -> Spec {
-    Spec {
-        category,
-        along_m,
-        across_m,
-        height_m,
-        placement,
-        count,
-    }
+    Spec { category, along_m, across_m, height_m, placement, count }
 }
 
-const PICTURE: Spec = spec(
-    "picture",
-    (0.6, 1.0),
-    (0.05, 0.05),
-    (0.0, 0.0),
-    Placement::Hung {
-        bottom_m: (1.25, 1.4),
-        top_m: (1.8, 2.0),
-    },
-    (1, 2),
-);
-const MIRROR: Spec = spec(
-    "mirror",
-    (0.5, 0.8),
-    (0.05, 0.05),
-    (0.0, 0.0),
-    Placement::Hung {
-        bottom_m: (1.0, 1.15),
-        top_m: (1.8, 1.95),
-    },
-    (1, 1),
-);
-const TV: Spec = spec(
-    "tv_monitor",
-    (1.0, 1.4),
-    (0.1, 0.1),
-    (0.0, 0.0),
-    Placement::Hung {
-        bottom_m: (0.9, 1.0),
-        top_m: (1.5, 1.7),
-    },
-    (1, 1),
-);
-const TOWEL: Spec = spec(
-    "towel",
-    (0.4, 0.6),
-    (0.05, 0.1),
-    (0.0, 0.0),
-    Placement::Hung {
-        bottom_m: (0.7, 0.8),
-        top_m: (1.3, 1.45),
-    },
-    (1, 2),
-);
-const CURTAIN: Spec = spec(
-    "curtain",
-    (1.2, 1.8),
-    (0.1, 0.1),
-    (0.0, 0.0),
-    Placement::Hung {
-        bottom_m: (0.1, 0.15),
-        top_m: (2.3, 2.45),
-    },
-    (0, 1),
-);
-const PLANT: Spec = spec(
-    "plant",
-    (0.4, 0.55),
-    (0.4, 0.55),
-    (0.8, 1.4),
-    Placement::Wall,
-    (0, 1),
-);
-const LAMP: Spec = spec(
-    "lighting",
-    (0.4, 0.45),
-    (0.4, 0.45),
-    (1.4, 1.7),
-    Placement::Wall,
-    (0, 1),
-);
-const SHELVES: Spec = spec(
-    "shelving",
-    (1.0, 1.6),
-    (0.35, 0.45),
-    (1.6, 2.0),
-    Placement::Wall,
-    (1, 1),
-);
-const CABINET: Spec = spec(
-    "cabinet",
-    (0.8, 1.2),
-    (0.45, 0.6),
-    (0.9, 2.0),
-    Placement::Wall,
-    (1, 1),
-);
+const PICTURE: Spec =
+    spec("picture", (0.6, 1.0), (0.05, 0.05), (0.0, 0.0), Placement::Hung { bottom_m: (1.25, 1.4), top_m: (1.8, 2.0) }, (1, 2));
+const MIRROR: Spec =
+    spec("mirror", (0.5, 0.8), (0.05, 0.05), (0.0, 0.0), Placement::Hung { bottom_m: (1.0, 1.15), top_m: (1.8, 1.95) }, (1, 1));
+const TV: Spec =
+    spec("tv_monitor", (1.0, 1.4), (0.1, 0.1), (0.0, 0.0), Placement::Hung { bottom_m: (0.9, 1.0), top_m: (1.5, 1.7) }, (1, 1));
+const TOWEL: Spec =
+    spec("towel", (0.4, 0.6), (0.05, 0.1), (0.0, 0.0), Placement::Hung { bottom_m: (0.7, 0.8), top_m: (1.3, 1.45) }, (1, 2));
+const CURTAIN: Spec =
+    spec("curtain", (1.2, 1.8), (0.1, 0.1), (0.0, 0.0), Placement::Hung { bottom_m: (0.1, 0.15), top_m: (2.3, 2.45) }, (0, 1));
+const PLANT: Spec = spec("plant", (0.4, 0.55), (0.4, 0.55), (0.8, 1.4), Placement::Wall, (0, 1));
+const LAMP: Spec = spec("lighting", (0.4, 0.45), (0.4, 0.45), (1.4, 1.7), Placement::Wall, (0, 1));
+const SHELVES: Spec = spec("shelving", (1.0, 1.6), (0.35, 0.45), (1.6, 2.0), Placement::Wall, (1, 1));
+const CABINET: Spec = spec("cabinet", (0.8, 1.2), (0.45, 0.6), (0.9, 2.0), Placement::Wall, (1, 1));
 
 const BEDROOM: [Spec; 8] = [
-    spec(
-        "bed",
-        (1.9, 2.1),
-        (1.4, 1.8),
-        (0.55, 0.65),
-        Placement::Wall,
-        (1, 1),
-    ),
-    spec(
-        "chest_of_drawers",
-        (0.8, 1.2),
-        (0.45, 0.55),
-        (0.8, 1.1),
-        Placement::Wall,
-        (1, 1),
-    ),
+    spec("bed", (1.9, 2.1), (1.4, 1.8), (0.55, 0.65), Placement::Wall, (1, 1)),
+    spec("chest_of_drawers", (0.8, 1.2), (0.45, 0.55), (0.8, 1.1), Placement::Wall, (1, 1)),
     LAMP,
     PICTURE,
     CURTAIN,
     PLANT,
-    spec(
-        "cushion",
-        (0.5, 0.6),
-        (0.5, 0.6),
-        (0.3, 0.4),
-        Placement::Free,
-        (0, 1),
-    ),
+    spec("cushion", (0.5, 0.6), (0.5, 0.6), (0.3, 0.4), Placement::Free, (0, 1)),
     CABINET,
 ];
 const BATHROOM: [Spec; 6] = [
-    spec(
-        "toilet",
-        (0.4, 0.45),
-        (0.65, 0.7),
-        (0.75, 0.8),
-        Placement::Wall,
-        (1, 1),
-    ),
-    spec(
-        "sink",
-        (0.55, 0.7),
-        (0.45, 0.55),
-        (0.85, 0.9),
-        Placement::Wall,
-        (1, 1),
-    ),
-    spec(
-        "bathtub",
-        (1.6, 1.8),
-        (0.75, 0.85),
-        (0.55, 0.6),
-        Placement::Wall,
-        (0, 1),
-    ),
-    spec(
-        "shower",
-        (0.9, 1.0),
-        (0.9, 1.0),
-        (2.0, 2.1),
-        Placement::Wall,
-        (0, 1),
-    ),
+    spec("toilet", (0.4, 0.45), (0.65, 0.7), (0.75, 0.8), Placement::Wall, (1, 1)),
+    spec("sink", (0.55, 0.7), (0.45, 0.55), (0.85, 0.9), Placement::Wall, (1, 1)),
+    spec("bathtub", (1.6, 1.8), (0.75, 0.85), (0.55, 0.6), Placement::Wall, (0, 1)),
+    spec("shower", (0.9, 1.0), (0.9, 1.0), (2.0, 2.1), Placement::Wall, (0, 1)),
     MIRROR,
     TOWEL,
 ];
 const KITCHEN: [Spec; 7] = [
-    spec(
-        "counter",
-        (1.6, 2.4),
-        (0.6, 0.65),
-        (0.9, 0.92),
-        Placement::Wall,
-        (1, 2),
-    ),
-    spec(
-        "appliances",
-        (0.7, 0.8),
-        (0.65, 0.7),
-        (1.7, 1.85),
-        Placement::Wall,
-        (1, 1),
-    ),
-    spec(
-        "sink",
-        (0.6, 0.8),
-        (0.55, 0.6),
-        (0.88, 0.9),
-        Placement::Wall,
-        (1, 1),
-    ),
+    spec("counter", (1.6, 2.4), (0.6, 0.65), (0.9, 0.92), Placement::Wall, (1, 2)),
+    spec("appliances", (0.7, 0.8), (0.65, 0.7), (1.7, 1.85), Placement::Wall, (1, 1)),
+    spec("sink", (0.6, 0.8), (0.55, 0.6), (0.88, 0.9), Placement::Wall, (1, 1)),
     CABINET,
-    spec(
-        "table",
-        (1.0, 1.4),
-        (0.7, 0.9),
-        (0.74, 0.76),
-        Placement::Free,
-        (0, 1),
-    ),
-    spec(
-        "stool",
-        (0.35, 0.4),
-        (0.35, 0.4),
-        (0.65, 0.75),
-        Placement::Around,
-        (0, 2),
-    ),
+    spec("table", (1.0, 1.4), (0.7, 0.9), (0.74, 0.76), Placement::Free, (0, 1)),
+    spec("stool", (0.35, 0.4), (0.35, 0.4), (0.65, 0.75), Placement::Around, (0, 2)),
     PLANT,
 ];
 const LIVING: [Spec; 10] = [
-    spec(
-        "sofa",
-        (1.8, 2.3),
-        (0.85, 0.95),
-        (0.8, 0.9),
-        Placement::Wall,
-        (1, 1),
-    ),
-    spec(
-        "table",
-        (0.9, 1.2),
-        (0.5, 0.7),
-        (0.4, 0.5),
-        Placement::Free,
-        (1, 1),
-    ),
+    spec("sofa", (1.8, 2.3), (0.85, 0.95), (0.8, 0.9), Placement::Wall, (1, 1)),
+    spec("table", (0.9, 1.2), (0.5, 0.7), (0.4, 0.5), Placement::Free, (1, 1)),
     TV,
-    spec(
-        "fireplace",
-        (1.2, 1.6),
-        (0.45, 0.6),
-        (1.0, 1.2),
-        Placement::Wall,
-        (0, 1),
-    ),
+    spec("fireplace", (1.2, 1.6), (0.45, 0.6), (1.0, 1.2), Placement::Wall, (0, 1)),
     SHELVES,
-    spec(
-        "seating",
-        (0.8, 0.9),
-        (0.8, 0.9),
-        (0.8, 0.9),
-        Placement::Wall,
-        (0, 1),
-    ),
-    spec(
-        "cushion",
-        (0.45, 0.55),
-        (0.45, 0.55),
-        (0.3, 0.4),
-        Placement::Free,
-        (0, 1),
-    ),
+    spec("seating", (0.8, 0.9), (0.8, 0.9), (0.8, 0.9), Placement::Wall, (0, 1)),
+    spec("cushion", (0.45, 0.55), (0.45, 0.55), (0.3, 0.4), Placement::Free, (0, 1)),
     PLANT,
     LAMP,
     CURTAIN,
 ];
 const DINING: [Spec; 6] = [
-    spec(
-        "table",
-        (1.6, 2.0),
-        (0.9, 1.1),
-        (0.74, 0.76),
-        Placement::Free,
-        (1, 1),
-    ),
-    spec(
-        "chair",
-        (0.45, 0.5),
-        (0.45, 0.5),
-        (0.85, 0.95),
-        Placement::Around,
-        (3, 6),
-    ),
+    spec("table", (1.6, 2.0), (0.9, 1.1), (0.74, 0.76), Placement::Free, (1, 1)),
+    spec("chair", (0.45, 0.5), (0.45, 0.5), (0.85, 0.95), Placement::Around, (3, 6)),
     CABINET,
     PICTURE,
     PLANT,
     LAMP,
 ];
 const OFFICE: [Spec; 7] = [
-    spec(
-        "table",
-        (1.2, 1.6),
-        (0.6, 0.8),
-        (0.74, 0.76),
-        Placement::Wall,
-        (1, 1),
-    ),
-    spec(
-        "chair",
-        (0.5, 0.55),
-        (0.5, 0.55),
-        (0.9, 1.0),
-        Placement::Around,
-        (1, 1),
-    ),
+    spec("table", (1.2, 1.6), (0.6, 0.8), (0.74, 0.76), Placement::Wall, (1, 1)),
+    spec("chair", (0.5, 0.55), (0.5, 0.55), (0.9, 1.0), Placement::Around, (1, 1)),
     SHELVES,
     CABINET,
     TV,
@@ -348,69 +118,20 @@ const OFFICE: [Spec; 7] = [
     PLANT,
 ];
 const HALLWAY: [Spec; 6] = [
-    spec(
-        "plant",
-        (0.4, 0.5),
-        (0.4, 0.5),
-        (0.9, 1.3),
-        Placement::Wall,
-        (1, 1),
-    ),
+    spec("plant", (0.4, 0.5), (0.4, 0.5), (0.9, 1.3), Placement::Wall, (1, 1)),
     PICTURE,
     MIRROR,
-    spec(
-        "seating",
-        (1.0, 1.3),
-        (0.35, 0.4),
-        (0.45, 0.5),
-        Placement::Wall,
-        (0, 1),
-    ),
-    spec(
-        "railing",
-        (1.2, 2.0),
-        (0.06, 0.08),
-        (0.9, 1.0),
-        Placement::Wall,
-        (0, 1),
-    ),
-    spec(
-        "cabinet",
-        (0.8, 1.0),
-        (0.35, 0.4),
-        (0.85, 0.95),
-        Placement::Wall,
-        (0, 1),
-    ),
+    spec("seating", (1.0, 1.3), (0.35, 0.4), (0.45, 0.5), Placement::Wall, (0, 1)),
+    spec("railing", (1.2, 2.0), (0.06, 0.08), (0.9, 1.0), Placement::Wall, (0, 1)),
+    spec("cabinet", (0.8, 1.0), (0.35, 0.4), (0.85, 0.95), Placement::Wall, (0, 1)),
 ];
 const UTILITY: [Spec; 6] = [
-    spec(
-        "appliances",
-        (0.6, 0.65),
-        (0.6, 0.65),
-        (0.85, 0.9),
-        Placement::Wall,
-        (1, 2),
-    ),
+    spec("appliances", (0.6, 0.65), (0.6, 0.65), (0.85, 0.9), Placement::Wall, (1, 2)),
     SHELVES,
     CABINET,
-    spec(
-        "sink",
-        (0.5, 0.6),
-        (0.45, 0.5),
-        (0.85, 0.9),
-        Placement::Wall,
-        (0, 1),
-    ),
+    spec("sink", (0.5, 0.6), (0.45, 0.5), (0.85, 0.9), Placement::Wall, (0, 1)),
     TOWEL,
-    spec(
-        "stool",
-        (0.35, 0.4),
-        (0.35, 0.4),
-        (0.6, 0.7),
-        Placement::Free,
-        (0, 1),
-    ),
+    spec("stool", (0.35, 0.4), (0.35, 0.4), (0.6, 0.7), Placement::Free, (0, 1)),
 ];
 
 /// The items a room of an MP3D region category holds, in placement order (big items first).
@@ -458,30 +179,10 @@ fn wall_at(scene: &Scene, i: usize, j: usize, (di, dj): (isize, isize)) -> bool 
 /// anchor cell (i, j), extending from the anchor along the wall in the positive direction.
 fn wall_rect(i: usize, j: usize, side: usize, along: usize, across: usize) -> Option<CellRect> {
     match side {
-        0 => Some(CellRect {
-            i0: i,
-            j0: j,
-            i1: i + along,
-            j1: j + across,
-        }),
-        1 => Some(CellRect {
-            i0: i,
-            j0: (j + 1).checked_sub(across)?,
-            i1: i + along,
-            j1: j + 1,
-        }),
-        2 => Some(CellRect {
-            i0: i,
-            j0: j,
-            i1: i + across,
-            j1: j + along,
-        }),
-        _ => Some(CellRect {
-            i0: (i + 1).checked_sub(across)?,
-            j0: j,
-            i1: i + 1,
-            j1: j + along,
-        }),
+        0 => Some(CellRect { i0: i, j0: j, i1: i + along, j1: j + across }),
+        1 => Some(CellRect { i0: i, j0: (j + 1).checked_sub(across)?, i1: i + along, j1: j + 1 }),
+        2 => Some(CellRect { i0: i, j0: j, i1: i + across, j1: j + along }),
+        _ => Some(CellRect { i0: (i + 1).checked_sub(across)?, j0: j, i1: i + 1, j1: j + along }),
     }
 }
 
@@ -512,11 +213,7 @@ fn fits(scene: &Scene, rect: &CellRect, area: &RoomArea) -> bool {
 
 /// Wall-adjacent anchors of a room: (cell, side) where the cell is allowed and the neighbour
 /// on that side is a full wall.
-pub(crate) fn wall_anchors(
-    scene: &Scene,
-    cells: &[(usize, usize)],
-    area: &RoomArea,
-) -> Vec<(usize, usize, usize)> {
+pub(crate) fn wall_anchors(scene: &Scene, cells: &[(usize, usize)], area: &RoomArea) -> Vec<(usize, usize, usize)> {
     let mut out = Vec::new();
     for &(i, j) in cells {
         if !open_floor(scene, i, j, area) {
@@ -551,27 +248,15 @@ fn candidate(
                 return None;
             }
             let extent = match spec.placement {
-                Placement::Hung { bottom_m, top_m } => [
-                    rng.range_f64(bottom_m.0, bottom_m.1),
-                    rng.range_f64(top_m.0, top_m.1),
-                ],
+                Placement::Hung { bottom_m, top_m } => [rng.range_f64(bottom_m.0, bottom_m.1), rng.range_f64(top_m.0, top_m.1)],
                 _ => [0.0, height],
             };
             Some((rect, extent))
         }
         Placement::Free => {
             let &(ci, cj) = rng.pick(area.free_anchors)?;
-            let (w, d) = if rng.chance(0.5) {
-                (along, across)
-            } else {
-                (across, along)
-            };
-            let rect = CellRect {
-                i0: ci.checked_sub(w / 2)?,
-                j0: cj.checked_sub(d / 2)?,
-                i1: ci - w / 2 + w,
-                j1: cj - d / 2 + d,
-            };
+            let (w, d) = if rng.chance(0.5) { (along, across) } else { (across, along) };
+            let rect = CellRect { i0: ci.checked_sub(w / 2)?, j0: cj.checked_sub(d / 2)?, i1: ci - w / 2 + w, j1: cj - d / 2 + d };
             fits(scene, &rect, area).then_some((rect, [0.0, height]))
         }
         Placement::Around => {
@@ -580,39 +265,19 @@ fn candidate(
             let rect = match rng.below(4) {
                 0 => {
                     let i0 = t.i0 + rng.below((t.width() + 1).saturating_sub(along).max(1));
-                    CellRect {
-                        i0,
-                        j0: t.j0.checked_sub(gap + across)?,
-                        i1: i0 + along,
-                        j1: t.j0 - gap,
-                    }
+                    CellRect { i0, j0: t.j0.checked_sub(gap + across)?, i1: i0 + along, j1: t.j0 - gap }
                 }
                 1 => {
                     let i0 = t.i0 + rng.below((t.width() + 1).saturating_sub(along).max(1));
-                    CellRect {
-                        i0,
-                        j0: t.j1 + gap,
-                        i1: i0 + along,
-                        j1: t.j1 + gap + across,
-                    }
+                    CellRect { i0, j0: t.j1 + gap, i1: i0 + along, j1: t.j1 + gap + across }
                 }
                 2 => {
                     let j0 = t.j0 + rng.below((t.depth() + 1).saturating_sub(along).max(1));
-                    CellRect {
-                        i0: t.i0.checked_sub(gap + across)?,
-                        j0,
-                        i1: t.i0 - gap,
-                        j1: j0 + along,
-                    }
+                    CellRect { i0: t.i0.checked_sub(gap + across)?, j0, i1: t.i0 - gap, j1: j0 + along }
                 }
                 _ => {
                     let j0 = t.j0 + rng.below((t.depth() + 1).saturating_sub(along).max(1));
-                    CellRect {
-                        i0: t.i1 + gap,
-                        j0,
-                        i1: t.i1 + gap + across,
-                        j1: j0 + along,
-                    }
+                    CellRect { i0: t.i1 + gap, j0, i1: t.i1 + gap + across, j1: j0 + along }
                 }
             };
             fits(scene, &rect, area).then_some((rect, [0.0, height]))

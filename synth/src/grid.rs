@@ -66,14 +66,7 @@ pub(crate) struct Grid {
 
 impl Grid {
     pub(crate) fn new(nx: usize, nz: usize, origin_x: f64, origin_z: f64, cell_m: f64) -> Self {
-        Self {
-            nx,
-            nz,
-            origin_x,
-            origin_z,
-            cell_m,
-            cells: vec![Cell::default(); nx * nz],
-        }
+        Self { nx, nz, origin_x, origin_z, cell_m, cells: vec![Cell::default(); nx * nz] }
     }
 
     pub(crate) fn len(&self) -> usize {
@@ -115,62 +108,30 @@ impl Grid {
 
     /// World (x, z) of the centre of cell (i, j).
     pub(crate) fn centre(&self, i: usize, j: usize) -> [f64; 2] {
-        [
-            self.origin_x + (i as f64 + 0.5) * self.cell_m,
-            self.origin_z + (j as f64 + 0.5) * self.cell_m,
-        ]
+        [self.origin_x + (i as f64 + 0.5) * self.cell_m, self.origin_z + (j as f64 + 0.5) * self.cell_m]
     }
 
     /// World (x, z) of grid corner (i, j) (the low corner of cell (i, j)).
     pub(crate) fn corner(&self, i: usize, j: usize) -> [f64; 2] {
-        [
-            self.origin_x + i as f64 * self.cell_m,
-            self.origin_z + j as f64 * self.cell_m,
-        ]
+        [self.origin_x + i as f64 * self.cell_m, self.origin_z + j as f64 * self.cell_m]
     }
 
     /// The 8 neighbours of a cell that lie inside the grid.
-    pub(crate) fn neighbours8(
-        &self,
-        i: usize,
-        j: usize,
-    ) -> impl Iterator<Item = (usize, usize)> + '_ {
-        const D: [(isize, isize); 8] = [
-            (-1, -1),
-            (0, -1),
-            (1, -1),
-            (-1, 0),
-            (1, 0),
-            (-1, 1),
-            (0, 1),
-            (1, 1),
-        ];
+    pub(crate) fn neighbours8(&self, i: usize, j: usize) -> impl Iterator<Item = (usize, usize)> + '_ {
+        const D: [(isize, isize); 8] = [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)];
         D.iter().filter_map(move |&(di, dj)| {
             let (ni, nj) = (i as isize + di, j as isize + dj);
-            (ni >= 0 && nj >= 0 && (ni as usize) < self.nx && (nj as usize) < self.nz)
-                .then_some((ni as usize, nj as usize))
+            (ni >= 0 && nj >= 0 && (ni as usize) < self.nx && (nj as usize) < self.nz).then_some((ni as usize, nj as usize))
         })
     }
 
     /// Cells whose centre is within `radius_m` of the segment a-b (world XZ), clipped to the grid.
-    pub(crate) fn cells_near_segment(
-        &self,
-        a: [f64; 2],
-        b: [f64; 2],
-        radius_m: f64,
-    ) -> Vec<(usize, usize)> {
+    pub(crate) fn cells_near_segment(&self, a: [f64; 2], b: [f64; 2], radius_m: f64) -> Vec<(usize, usize)> {
         let lo = [a[0].min(b[0]) - radius_m, a[1].min(b[1]) - radius_m];
         let hi = [a[0].max(b[0]) + radius_m, a[1].max(b[1]) + radius_m];
-        let to_i =
-            |v: f64, o: f64, n: usize| (((v - o) / self.cell_m).floor().max(0.0) as usize).min(n);
-        let (i0, i1) = (
-            to_i(lo[0], self.origin_x, self.nx),
-            (to_i(hi[0], self.origin_x, self.nx) + 1).min(self.nx),
-        );
-        let (j0, j1) = (
-            to_i(lo[1], self.origin_z, self.nz),
-            (to_i(hi[1], self.origin_z, self.nz) + 1).min(self.nz),
-        );
+        let to_i = |v: f64, o: f64, n: usize| (((v - o) / self.cell_m).floor().max(0.0) as usize).min(n);
+        let (i0, i1) = (to_i(lo[0], self.origin_x, self.nx), (to_i(hi[0], self.origin_x, self.nx) + 1).min(self.nx));
+        let (j0, j1) = (to_i(lo[1], self.origin_z, self.nz), (to_i(hi[1], self.origin_z, self.nz) + 1).min(self.nz));
         let mut out = Vec::new();
         for j in j0..j1 {
             for i in i0..i1 {
@@ -187,11 +148,7 @@ impl Grid {
 pub(crate) fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let (dx, dz) = (b[0] - a[0], b[1] - a[1]);
     let len2 = dx * dx + dz * dz;
-    let t = if len2 > 0.0 {
-        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dz) / len2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
+    let t = if len2 > 0.0 { (((p[0] - a[0]) * dx + (p[1] - a[1]) * dz) / len2).clamp(0.0, 1.0) } else { 0.0 };
     let (qx, qz) = (a[0] + t * dx, a[1] + t * dz);
     ((p[0] - qx).powi(2) + (p[1] - qz).powi(2)).sqrt()
 }
@@ -211,11 +168,7 @@ mod tests {
         assert_eq!(g.ij(g.idx(3, 5)), (3, 5));
         assert_eq!(g.neighbours8(0, 0).count(), 3);
         let near = g.cells_near_segment([0.0, 3.0], [2.0, 3.0], 0.3);
-        assert!(near.iter().all(|&(i, j)| point_segment_distance(
-            g.centre(i, j),
-            [0.0, 3.0],
-            [2.0, 3.0]
-        ) <= 0.3));
+        assert!(near.iter().all(|&(i, j)| point_segment_distance(g.centre(i, j), [0.0, 3.0], [2.0, 3.0]) <= 0.3));
         assert!(near.contains(&(2, 1)) && near.contains(&(5, 2)) && !near.contains(&(6, 2)));
     }
 }

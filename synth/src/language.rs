@@ -38,12 +38,7 @@ pub(crate) struct Instruction {
 impl Instruction {
     /// Sentences joined by spaces with a trailing space, as in the R2R data.
     pub(crate) fn text(&self) -> String {
-        let mut s: String = self
-            .subs
-            .iter()
-            .map(|x| x.sentence())
-            .collect::<Vec<_>>()
-            .join(" ");
+        let mut s: String = self.subs.iter().map(|x| x.sentence()).collect::<Vec<_>>().join(" ");
         s.push(' ');
         s
     }
@@ -63,81 +58,32 @@ pub(crate) struct PathFacts<'a> {
 
 #[derive(Debug, Clone, PartialEq)]
 enum Step {
-    Exit {
-        region: String,
-    },
-    Enter {
-        region: String,
-        turn: Option<&'static str>,
-    },
-    Pass {
-        object: String,
-    },
-    Through {
-        regions: Vec<String>,
-    },
-    Stop {
-        entering: Option<String>,
-        object: Option<String>,
-        region: String,
-    },
+    Exit { region: String },
+    Enter { region: String, turn: Option<&'static str> },
+    Pass { object: String },
+    Through { regions: Vec<String> },
+    Stop { entering: Option<String>, object: Option<String>, region: String },
 }
 
 const EXIT: [&str; 3] = ["walk out of the {r}", "exit the {r}", "leave the {r}"];
-const ENTER_TURN: [&str; 3] = [
-    "turn {d} into the {r}",
-    "turn {d} and enter the {r}",
-    "go {d} into the {r}",
-];
-const ENTER: [&str; 3] = [
-    "walk into the {r}",
-    "enter the {r}",
-    "continue into the {r}",
-];
+const ENTER_TURN: [&str; 3] = ["turn {d} into the {r}", "turn {d} and enter the {r}", "go {d} into the {r}"];
+const ENTER: [&str; 3] = ["walk into the {r}", "enter the {r}", "continue into the {r}"];
 const PASS: [&str; 3] = ["go past the {o}", "walk past the {o}", "pass the {o}"];
-const THROUGH: [&str; 3] = [
-    "go through the {r}",
-    "walk through the {r}",
-    "cross the {r}",
-];
-const STOP_OBJECT: [&str; 3] = [
-    "stop near the {o}",
-    "wait by the {o}",
-    "stop next to the {o}",
-];
+const THROUGH: [&str; 3] = ["go through the {r}", "walk through the {r}", "cross the {r}"];
+const STOP_OBJECT: [&str; 3] = ["stop near the {o}", "wait by the {o}", "stop next to the {o}"];
 const STOP_REGION: [&str; 3] = ["stop in the {r}", "wait in the {r}", "stop inside the {r}"];
-const ENTER_STOP_OBJECT: [&str; 3] = [
-    "enter the {r} and stop near the {o}",
-    "walk into the {r} and wait by the {o}",
-    "go into the {r} and stop next to the {o}",
-];
-const ENTER_STOP: [&str; 3] = [
-    "enter the {r} and stop",
-    "walk into the {r} and wait there",
-    "go into the {r} and stop there",
-];
+const ENTER_STOP_OBJECT: [&str; 3] =
+    ["enter the {r} and stop near the {o}", "walk into the {r} and wait by the {o}", "go into the {r} and stop next to the {o}"];
+const ENTER_STOP: [&str; 3] = ["enter the {r} and stop", "walk into the {r} and wait there", "go into the {r} and stop there"];
 
 /// Every template, for the vocabulary.
-const ALL_TEMPLATES: [&[&str; 3]; 9] = [
-    &EXIT,
-    &ENTER_TURN,
-    &ENTER,
-    &PASS,
-    &THROUGH,
-    &STOP_OBJECT,
-    &STOP_REGION,
-    &ENTER_STOP_OBJECT,
-    &ENTER_STOP,
-];
+const ALL_TEMPLATES: [&[&str; 3]; 9] =
+    [&EXIT, &ENTER_TURN, &ENTER, &PASS, &THROUGH, &STOP_OBJECT, &STOP_REGION, &ENTER_STOP_OBJECT, &ENTER_STOP];
 
 /// Heading change (radians, + = left) of the path around arc length `s`.
 fn turn_at(path: &[[f64; 2]], s: f64) -> f64 {
     const ARM_M: f64 = 1.2;
-    let (a, b, c) = (
-        path::point_at(path, s - ARM_M),
-        path::point_at(path, s),
-        path::point_at(path, s + ARM_M),
-    );
+    let (a, b, c) = (path::point_at(path, s - ARM_M), path::point_at(path, s), path::point_at(path, s + ARM_M));
     if path::dist2(a, b) < 0.3 || path::dist2(b, c) < 0.3 {
         return 0.0;
     }
@@ -159,29 +105,13 @@ fn turn_word(delta_rad: f64) -> Option<&'static str> {
 /// Furniture nearest to the path between arc lengths [s0, s1], within `reach_m`.
 /// Items of category `unlike` are skipped, so a path never "passes" the kind of object it
 /// stops at.
-fn object_beside(
-    facts: &PathFacts,
-    s0: f64,
-    s1: f64,
-    reach_m: f64,
-    unlike: Option<&str>,
-) -> Option<String> {
-    let samples: Vec<[f64; 2]> = (0..=20)
-        .map(|k| path::point_at(facts.path, s0 + (s1 - s0) * f64::from(k) / 20.0))
-        .collect();
+fn object_beside(facts: &PathFacts, s0: f64, s1: f64, reach_m: f64, unlike: Option<&str>) -> Option<String> {
+    let samples: Vec<[f64; 2]> = (0..=20).map(|k| path::point_at(facts.path, s0 + (s1 - s0) * f64::from(k) / 20.0)).collect();
     facts
         .furniture
         .iter()
         .filter(|(cat, _, _)| Some(cat.as_str()) != unlike)
-        .map(|(cat, _, c)| {
-            (
-                samples
-                    .iter()
-                    .map(|p| path::dist2(*p, *c))
-                    .fold(f64::INFINITY, f64::min),
-                cat,
-            )
-        })
+        .map(|(cat, _, c)| (samples.iter().map(|p| path::dist2(*p, *c)).fold(f64::INFINITY, f64::min), cat))
         .filter(|(d, _)| *d <= reach_m)
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .map(|(_, cat)| cat.clone())
@@ -226,94 +156,34 @@ fn plan_steps(facts: &PathFacts) -> Vec<(Step, usize, usize)> {
         // One region only (never for synthetic episodes, whose ends lie in different rooms).
         let mid = last / 2;
         let s = facts.ref_s;
-        let pass = object_beside(facts, s[0], s[mid], 1.5, stop_object.as_deref()).map_or(
-            Step::Through {
-                regions: vec![goal_region.clone()],
-            },
-            |object| Step::Pass { object },
-        );
-        return vec![
-            (pass, 0, mid),
-            (
-                Step::Stop {
-                    entering: None,
-                    object: stop_object,
-                    region: goal_region,
-                },
-                mid,
-                last,
-            ),
-        ];
+        let pass = object_beside(facts, s[0], s[mid], 1.5, stop_object.as_deref())
+            .map_or(Step::Through { regions: vec![goal_region.clone()] }, |object| Step::Pass { object });
+        return vec![(pass, 0, mid), (Step::Stop { entering: None, object: stop_object, region: goal_region }, mid, last)];
     }
-    let mut steps = vec![(
-        Step::Exit {
-            region: runs[0].0.clone(),
-        },
-        0,
-        runs[1].1,
-    )];
+    let mut steps = vec![(Step::Exit { region: runs[0].0.clone() }, 0, runs[1].1)];
     let middle = &runs[1..runs.len() - 1];
     if middle.len() <= 2 {
         for (k, (region, start)) in middle.iter().enumerate() {
             let end = runs[k + 2].1;
             let turn = turn_word(turn_at(facts.path, facts.ref_s[*start]));
-            let step = match (
-                turn,
-                object_beside(
-                    facts,
-                    facts.ref_s[*start],
-                    facts.ref_s[end],
-                    1.2,
-                    stop_object.as_deref(),
-                ),
-            ) {
+            let step = match (turn, object_beside(facts, facts.ref_s[*start], facts.ref_s[end], 1.2, stop_object.as_deref())) {
                 (None, Some(object)) => Step::Pass { object },
-                _ => Step::Enter {
-                    region: region.clone(),
-                    turn,
-                },
+                _ => Step::Enter { region: region.clone(), turn },
             };
             steps.push((step, *start, end));
         }
     } else {
         let regions = middle.iter().map(|(r, _)| r.clone()).collect();
-        steps.push((
-            Step::Through { regions },
-            middle[0].1,
-            runs[runs.len() - 1].1,
-        ));
+        steps.push((Step::Through { regions }, middle[0].1, runs[runs.len() - 1].1));
     }
     let (goal_run, b) = runs[runs.len() - 1].clone();
     if steps.len() < 3 && last >= b + 2 {
         let mid = (b + last).div_ceil(2);
         let turn = turn_word(turn_at(facts.path, facts.ref_s[b]));
-        steps.push((
-            Step::Enter {
-                region: goal_run.clone(),
-                turn,
-            },
-            b,
-            mid,
-        ));
-        steps.push((
-            Step::Stop {
-                entering: None,
-                object: stop_object,
-                region: goal_run,
-            },
-            mid,
-            last,
-        ));
+        steps.push((Step::Enter { region: goal_run.clone(), turn }, b, mid));
+        steps.push((Step::Stop { entering: None, object: stop_object, region: goal_run }, mid, last));
     } else {
-        steps.push((
-            Step::Stop {
-                entering: Some(goal_run.clone()),
-                object: stop_object,
-                region: goal_run,
-            },
-            b,
-            last,
-        ));
+        steps.push((Step::Stop { entering: Some(goal_run.clone()), object: stop_object, region: goal_run }, b, last));
     }
     steps
 }
@@ -333,44 +203,21 @@ fn words(step: &Step, variant: usize) -> Vec<String> {
     let pick = |t: &[&'static str; 3]| t[variant % 3];
     match step {
         Step::Exit { region } => fill(pick(&EXIT), region, "", ""),
-        Step::Enter {
-            region,
-            turn: Some(d),
-        } => fill(pick(&ENTER_TURN), region, "", d),
+        Step::Enter { region, turn: Some(d) } => fill(pick(&ENTER_TURN), region, "", d),
         Step::Enter { region, turn: None } => fill(pick(&ENTER), region, "", ""),
         Step::Pass { object } => fill(pick(&PASS), "", object, ""),
         Step::Through { regions } => {
             let mut w = fill(pick(&THROUGH), &regions[0], "", "");
             for r in &regions[1..] {
                 w.extend(["and", "the"].map(String::from));
-                w.extend(
-                    palette::region_words(r)
-                        .split_whitespace()
-                        .map(str::to_lowercase),
-                );
+                w.extend(palette::region_words(r).split_whitespace().map(str::to_lowercase));
             }
             w
         }
-        Step::Stop {
-            entering: Some(r),
-            object: Some(o),
-            ..
-        } => fill(pick(&ENTER_STOP_OBJECT), r, o, ""),
-        Step::Stop {
-            entering: Some(r),
-            object: None,
-            ..
-        } => fill(pick(&ENTER_STOP), r, "", ""),
-        Step::Stop {
-            entering: None,
-            object: Some(o),
-            ..
-        } => fill(pick(&STOP_OBJECT), "", o, ""),
-        Step::Stop {
-            entering: None,
-            object: None,
-            region,
-        } => fill(pick(&STOP_REGION), region, "", ""),
+        Step::Stop { entering: Some(r), object: Some(o), .. } => fill(pick(&ENTER_STOP_OBJECT), r, o, ""),
+        Step::Stop { entering: Some(r), object: None, .. } => fill(pick(&ENTER_STOP), r, "", ""),
+        Step::Stop { entering: None, object: Some(o), .. } => fill(pick(&STOP_OBJECT), "", o, ""),
+        Step::Stop { entering: None, object: None, region } => fill(pick(&STOP_REGION), region, "", ""),
     }
 }
 
@@ -379,16 +226,8 @@ fn words(step: &Step, variant: usize) -> Vec<String> {
 pub(crate) fn annotate(facts: &PathFacts, rng: &mut KeyedRng) -> ([Instruction; 3], usize) {
     let steps = plan_steps(facts);
     let base = rng.below(3);
-    let make = |k: usize| Instruction {
-        subs: steps
-            .iter()
-            .map(|(s, a, b)| Sub {
-                tokens: words(s, base + k),
-                start: *a,
-                end: *b,
-            })
-            .collect(),
-    };
+    let make =
+        |k: usize| Instruction { subs: steps.iter().map(|(s, a, b)| Sub { tokens: words(s, base + k), start: *a, end: *b }).collect() };
     ([make(0), make(1), make(2)], rng.below(3))
 }
 
@@ -422,10 +261,7 @@ pub(crate) fn token_ids(text: &str, vocab: &[String], len: usize) -> Vec<u32> {
             Some(w) => (w.to_string(), true),
             None => (lower, false),
         };
-        for t in std::iter::once(w.as_str())
-            .filter(|w| !w.is_empty())
-            .chain(stop.then_some("."))
-        {
+        for t in std::iter::once(w.as_str()).filter(|w| !w.is_empty()).chain(stop.then_some(".")) {
             ids.push(vocab.iter().position(|v| v == t).map_or(1, |p| p as u32));
         }
     }
@@ -436,11 +272,7 @@ pub(crate) fn token_ids(text: &str, vocab: &[String], len: usize) -> Vec<u32> {
 /// Python's `repr` of a str: single quotes unless the text has a single quote and no double
 /// quote; backslash escapes for the quote, backslash and control characters.
 pub(crate) fn py_repr_str(s: &str) -> String {
-    let quote = if s.contains('\'') && !s.contains('"') {
-        '"'
-    } else {
-        '\''
-    };
+    let quote = if s.contains('\'') && !s.contains('"') { '"' } else { '\'' };
     let mut out = String::with_capacity(s.len() + 2);
     out.push(quote);
     for c in s.chars() {
@@ -453,9 +285,7 @@ pub(crate) fn py_repr_str(s: &str) -> String {
                 out.push('\\');
                 out.push(c);
             }
-            c if (c as u32) < 0x20 || c as u32 == 0x7f => {
-                out.push_str(&format!("\\x{:02x}", c as u32))
-            }
+            c if (c as u32) < 0x20 || c as u32 == 0x7f => out.push_str(&format!("\\x{:02x}", c as u32)),
             c => out.push(c),
         }
     }
@@ -469,13 +299,7 @@ pub(crate) fn py_repr_nested(instructions: &[Vec<Vec<String>>]) -> String {
     list(
         instructions
             .iter()
-            .map(|subs| {
-                list(
-                    subs.iter()
-                        .map(|toks| list(toks.iter().map(|t| py_repr_str(t)).collect()))
-                        .collect(),
-                )
-            })
+            .map(|subs| list(subs.iter().map(|toks| list(toks.iter().map(|t| py_repr_str(t)).collect())).collect()))
             .collect(),
     )
 }
@@ -492,19 +316,10 @@ mod tests {
         assert_eq!(py_repr_str("o'clock"), "\"o'clock\"");
         assert_eq!(py_repr_str("a'b\"c"), "'a\\'b\"c'");
         assert_eq!(py_repr_str("back\\slash\n"), "'back\\\\slash\\n'");
-        let nested = vec![
-            vec![
-                vec!["exit".to_string(), "the".into()],
-                vec!["o'clock".into()],
-            ],
-            vec![vec!["a\\b".into()]],
-        ];
+        let nested = vec![vec![vec!["exit".to_string(), "the".into()], vec!["o'clock".into()]], vec![vec!["a\\b".into()]]];
         let s = py_repr_nested(&nested);
         assert_eq!(s, "[[['exit', 'the'], [\"o'clock\"]], [['a\\\\b']]]");
-        assert_eq!(
-            cofls_bundle::pylit::parse_nested_strings(&s).unwrap(),
-            nested
-        );
+        assert_eq!(cofls_bundle::pylit::parse_nested_strings(&s).unwrap(), nested);
     }
 
     #[test]
@@ -512,19 +327,10 @@ mod tests {
         // A straight 10 m path: bedroom for 3 points, hallway for 2, kitchen for the last 2.
         let path = [[0.0, 0.0], [0.0, -10.0]];
         let ref_s: Vec<f64> = (0..7).map(|k| k as f64 * 10.0 / 6.0).collect();
-        let regions: Vec<String> = [
-            "bedroom", "bedroom", "bedroom", "hallway", "hallway", "kitchen", "kitchen",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+        let regions: Vec<String> =
+            ["bedroom", "bedroom", "bedroom", "hallway", "hallway", "kitchen", "kitchen"].iter().map(|s| s.to_string()).collect();
         let furniture = vec![("table".to_string(), "kitchen".to_string(), [0.5, -9.5])];
-        let facts = PathFacts {
-            path: &path,
-            ref_s: &ref_s,
-            ref_regions: &regions,
-            furniture: &furniture,
-        };
+        let facts = PathFacts { path: &path, ref_s: &ref_s, ref_regions: &regions, furniture: &furniture };
         let mut rng = KeyedRng::new(1, 0, 0, Purpose::Language);
         let (instr, own) = annotate(&facts, &mut rng);
         assert!(own < 3);
@@ -543,9 +349,6 @@ mod tests {
         let vocab = vocabulary();
         let ids = token_ids(&instr[0].text(), &vocab, 200);
         assert_eq!(ids.len(), 200);
-        assert!(
-            ids.iter().take_while(|&&i| i != 0).all(|&i| i > 1),
-            "every word is in the vocabulary"
-        );
+        assert!(ids.iter().take_while(|&&i| i != 0).all(|&i| i > 1), "every word is in the vocabulary");
     }
 }

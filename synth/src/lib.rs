@@ -77,19 +77,15 @@ pub struct SynthOptions {
     pub dataset: Dataset,
     /// Width and height of every image (default 224).
     pub image_size: u32,
+    /// Scale of room sizes (1 = 3-4.8 m rooms; 2 gives open, mostly visible floor, e.g. for
+    /// benchmarks).
+    pub room_scale: f64,
 }
 
 impl Default for SynthOptions {
     /// Small: 3 scenes x 6 episodes of 40-80 frames, about 1000 frames in all.
     fn default() -> Self {
-        Self {
-            scenes: 3,
-            episodes: 18,
-            seed: 0,
-            split: "train".to_string(),
-            dataset: Dataset::R2r,
-            image_size: 224,
-        }
+        Self { scenes: 3, episodes: 18, seed: 0, split: "train".to_string(), dataset: Dataset::R2r, image_size: 224, room_scale: 1.0 }
     }
 }
 
@@ -121,10 +117,7 @@ pub struct SynthReport {
 
 /// Writes a complete synthetic bundle into `out_dir` (see the crate doc for the directory
 /// policy and conventions).
-pub fn write_synthetic_bundle(
-    out_dir: &Path,
-    opts: &SynthOptions,
-) -> Result<SynthReport, SynthError> {
+pub fn write_synthetic_bundle(out_dir: &Path, opts: &SynthOptions) -> Result<SynthReport, SynthError> {
     synthetic::write(out_dir, opts)
 }
 
@@ -132,9 +125,6 @@ pub fn write_synthetic_bundle(
 /// ground-truth paths (one scene per scan). The episode, GT and FG-R2R files are copied
 /// unchanged; episodes that cannot be served (several floors, unusable ground truth) are listed
 /// in the report with their reason.
-pub fn write_bundle_from_episodes(
-    out_dir: &Path,
-    opts: &FromEpisodesOptions,
-) -> Result<SynthReport, SynthError> {
+pub fn write_bundle_from_episodes(out_dir: &Path, opts: &FromEpisodesOptions) -> Result<SynthReport, SynthError> {
     real::write(out_dir, opts)
 }

@@ -23,22 +23,13 @@ use crate::walk;
 use crate::SynthReport;
 
 /// Top-level entries of a bundle written by this crate.
-const BUNDLE_ENTRIES: [&str; 6] = [
-    "bundle.json",
-    "synth_report.json",
-    "episodes",
-    "subinstructions",
-    "scenes",
-    "replay",
-];
+const BUNDLE_ENTRIES: [&str; 6] = ["bundle.json", "synth_report.json", "episodes", "subinstructions", "scenes", "replay"];
 
 pub(crate) fn prepare_out_dir(dir: &Path) -> Result<(), SynthError> {
     if !dir.exists() {
-        return std::fs::create_dir_all(dir)
-            .map_err(|e| SynthError::io("create the output directory", dir, e));
+        return std::fs::create_dir_all(dir).map_err(|e| SynthError::io("create the output directory", dir, e));
     }
-    let entries =
-        std::fs::read_dir(dir).map_err(|e| SynthError::io("list the output directory", dir, e))?;
+    let entries = std::fs::read_dir(dir).map_err(|e| SynthError::io("list the output directory", dir, e))?;
     let mut names = Vec::new();
     for entry in entries {
         let entry = entry.map_err(|e| SynthError::io("list the output directory", dir, e))?;
@@ -47,14 +38,8 @@ pub(crate) fn prepare_out_dir(dir: &Path) -> Result<(), SynthError> {
     if names.is_empty() {
         return Ok(());
     }
-    let refuse = |reason: String| {
-        Err(SynthError::OutputNotEmpty {
-            reason,
-            path: dir.to_path_buf(),
-        })
-    };
-    if !(names.iter().any(|n| n == "bundle.json") && names.iter().any(|n| n == "synth_report.json"))
-    {
+    let refuse = |reason: String| Err(SynthError::OutputNotEmpty { reason, path: dir.to_path_buf() });
+    if !(names.iter().any(|n| n == "bundle.json") && names.iter().any(|n| n == "synth_report.json")) {
         return refuse("no bundle.json and synth_report.json".into());
     }
     if let Some(other) = names.iter().find(|n| !BUNDLE_ENTRIES.contains(&n.as_str())) {
@@ -62,11 +47,7 @@ pub(crate) fn prepare_out_dir(dir: &Path) -> Result<(), SynthError> {
     }
     for name in &names {
         let p = dir.join(name);
-        let result = if p.is_dir() {
-            std::fs::remove_dir_all(&p)
-        } else {
-            std::fs::remove_file(&p)
-        };
+        let result = if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
         result.map_err(|e| SynthError::io("remove an earlier bundle entry", &p, e))?;
     }
     Ok(())
@@ -98,8 +79,7 @@ pub(crate) fn write_json_gz(path: &Path, value: &Value) -> Result<(), SynthError
     if let Some(parent) = path.parent() {
         create_dir(parent)?;
     }
-    cofls_bundle::vlnce::write_json_gz(path, value)
-        .map_err(|e| SynthError::io("write gzip JSON", path, e))
+    cofls_bundle::vlnce::write_json_gz(path, value).map_err(|e| SynthError::io("write gzip JSON", path, e))
 }
 
 pub(crate) fn write_meta(layout: &BundleLayout, meta: &BundleMeta) -> Result<(), SynthError> {
@@ -107,16 +87,11 @@ pub(crate) fn write_meta(layout: &BundleLayout, meta: &BundleMeta) -> Result<(),
 }
 
 /// `navmesh.obj` (as an unshared soup, like Habitat's export) and `semantic.json`.
-pub(crate) fn write_scene(
-    layout: &BundleLayout,
-    scene: &Scene,
-    walkable: &[bool],
-) -> Result<(), SynthError> {
+pub(crate) fn write_scene(layout: &BundleLayout, scene: &Scene, walkable: &[bool]) -> Result<(), SynthError> {
     let mesh = walk::navmesh(&scene.grid, walkable, scene.floor_y);
     let path = layout.navmesh(&scene.name);
     let mut obj = Vec::new();
-    mesh.write_obj(&mut obj, true)
-        .map_err(|e| SynthError::io("format the navmesh", &path, e))?;
+    mesh.write_obj(&mut obj, true).map_err(|e| SynthError::io("format the navmesh", &path, e))?;
     write_bytes(&path, &obj)?;
     write_json(&layout.semantic(&scene.name), &scene.semantics())
 }
@@ -159,16 +134,8 @@ pub(crate) fn write_replay(
     Ok(rows.len())
 }
 
-pub(crate) fn write_report(
-    out_dir: &Path,
-    report: &SynthReport,
-    extra: Value,
-) -> Result<(), SynthError> {
-    let unserved: Vec<Value> = report
-        .unserved
-        .iter()
-        .map(|(id, reason)| json!({"episode_id": id, "reason": reason}))
-        .collect();
+pub(crate) fn write_report(out_dir: &Path, report: &SynthReport, extra: Value) -> Result<(), SynthError> {
+    let unserved: Vec<Value> = report.unserved.iter().map(|(id, reason)| json!({"episode_id": id, "reason": reason})).collect();
     let value = json!({
         "episodes_written": report.episodes_written,
         "frames_written": report.frames_written,
@@ -194,10 +161,7 @@ mod tests {
         std::fs::write(fresh.join("notes.txt"), "mine").unwrap();
         let err = prepare_out_dir(&fresh).unwrap_err();
         assert!(err.to_string().ends_with("fresh"), "{err}");
-        assert!(
-            fresh.join("notes.txt").exists(),
-            "refused dirs are left alone"
-        );
+        assert!(fresh.join("notes.txt").exists(), "refused dirs are left alone");
         let old = root.join("old");
         std::fs::create_dir_all(old.join("replay/train")).unwrap();
         std::fs::write(old.join("bundle.json"), "{}").unwrap();

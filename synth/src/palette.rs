@@ -66,26 +66,15 @@ pub const ALLOWED_OBJECT_CATEGORIES: [&str; 25] = [
 ];
 
 /// Matterport3D region names synthetic rooms get (some with "/" alternatives on purpose).
-pub const ROOM_NAMES: [&str; 8] = [
-    "bedroom",
-    "bathroom",
-    "kitchen",
-    "living room",
-    "dining room",
-    "office",
-    "family room/lounge",
-    "utility room/toolroom",
-];
+pub const ROOM_NAMES: [&str; 8] =
+    ["bedroom", "bathroom", "kitchen", "living room", "dining room", "office", "family room/lounge", "utility room/toolroom"];
 
 /// Region names for the connecting space of a procedural floor plan.
 pub const CONNECTOR_NAMES: [&str; 2] = ["hallway", "entryway/foyer/lobby"];
 
 /// The colour of an mpcat40 category as linear-ish RGB in 0..=1 (grey for unknown names).
 pub fn category_rgb(category: &str) -> [f32; 3] {
-    let hex = MPCAT40_COLOURS
-        .iter()
-        .find(|(name, _)| *name == category)
-        .map_or(0x7f7f7f, |&(_, c)| c);
+    let hex = MPCAT40_COLOURS.iter().find(|(name, _)| *name == category).map_or(0x7f7f7f, |&(_, c)| c);
     [(hex >> 16) & 0xff, (hex >> 8) & 0xff, hex & 0xff].map(|c| c as f32 / 255.0)
 }
 
@@ -134,19 +123,9 @@ mod tests {
     fn every_allowed_category_has_a_colour_and_words() {
         for c in ALLOWED_OBJECT_CATEGORIES {
             assert!(MPCAT40_COLOURS.iter().any(|(n, _)| *n == c), "{c}");
-            assert!(
-                !object_words(c).contains('_') && object_words(c) != "object",
-                "{c}"
-            );
+            assert!(!object_words(c).contains('_') && object_words(c) != "object", "{c}");
         }
-        assert_eq!(
-            category_rgb("floor"),
-            [
-                0x70 as f32 / 255.0,
-                0x80 as f32 / 255.0,
-                0x90 as f32 / 255.0
-            ]
-        );
+        assert_eq!(category_rgb("floor"), [0x70 as f32 / 255.0, 0x80 as f32 / 255.0, 0x90 as f32 / 255.0]);
         assert_eq!(region_words("family room/lounge"), "family room");
     }
 }

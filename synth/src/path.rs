@@ -32,10 +32,7 @@ impl Eq for Entry {}
 impl Ord for Entry {
     // Min-heap on cost; ties broken by index so the result never depends on heap internals.
     fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .cost
-            .total_cmp(&self.cost)
-            .then_with(|| other.idx.cmp(&self.idx))
+        other.cost.total_cmp(&self.cost).then_with(|| other.idx.cmp(&self.idx))
     }
 }
 
@@ -55,14 +52,10 @@ pub(crate) fn dijkstra(nav: &NavGrid, start: usize) -> (Vec<f64>, Vec<u32>) {
     if !nav.walkable[start] {
         return (dist, pred);
     }
-    let penalty =
-        |k: usize| 1.0 + 4.0 * (COMFORT_M - f64::from(nav.clearance_m[k])).max(0.0) / COMFORT_M;
+    let penalty = |k: usize| 1.0 + 4.0 * (COMFORT_M - f64::from(nav.clearance_m[k])).max(0.0) / COMFORT_M;
     let mut heap = BinaryHeap::new();
     dist[start] = 0.0;
-    heap.push(Entry {
-        cost: 0.0,
-        idx: start,
-    });
+    heap.push(Entry { cost: 0.0, idx: start });
     while let Some(Entry { cost, idx }) = heap.pop() {
         if cost > dist[idx] {
             continue;
@@ -78,11 +71,7 @@ pub(crate) fn dijkstra(nav: &NavGrid, start: usize) -> (Vec<f64>, Vec<u32>) {
             if diagonal && !(nav.walkable[g.idx(a, j)] && nav.walkable[g.idx(i, b)]) {
                 continue;
             }
-            let step = if diagonal {
-                std::f64::consts::SQRT_2
-            } else {
-                1.0
-            } * g.cell_m;
+            let step = if diagonal { std::f64::consts::SQRT_2 } else { 1.0 } * g.cell_m;
             let c = cost + step * 0.5 * (penalty(idx) + penalty(k));
             if c < dist[k] {
                 dist[k] = c;
@@ -126,8 +115,7 @@ pub(crate) fn smooth(nav: &NavGrid, cells: &[usize]) -> Vec<[f64; 2]> {
     let mut anchor = 0;
     let mut j = 1;
     while j < cells.len() {
-        let ok = j == anchor + 1
-            || walk::segment_clear(g, centre(cells[anchor]), centre(cells[j]), clear);
+        let ok = j == anchor + 1 || walk::segment_clear(g, centre(cells[anchor]), centre(cells[j]), clear);
         if ok {
             j += 1;
             continue;
@@ -156,10 +144,7 @@ pub(crate) fn point_at(points: &[[f64; 2]], s: f64) -> [f64; 2] {
         let len = dist2(w[0], w[1]);
         if left <= len && len > 0.0 {
             let t = left / len;
-            return [
-                w[0][0] + t * (w[1][0] - w[0][0]),
-                w[0][1] + t * (w[1][1] - w[0][1]),
-            ];
+            return [w[0][0] + t * (w[1][0] - w[0][0]), w[0][1] + t * (w[1][1] - w[0][1])];
         }
         left -= len;
     }
@@ -174,10 +159,7 @@ pub(crate) fn project(points: &[[f64; 2]], p: [f64; 2], from_s: f64, to_s: f64) 
     for w in points.windows(2) {
         let len = dist2(w[0], w[1]);
         if s0 + len >= from_s && s0 <= to_s && len > 0.0 {
-            let t = (((p[0] - w[0][0]) * (w[1][0] - w[0][0])
-                + (p[1] - w[0][1]) * (w[1][1] - w[0][1]))
-                / (len * len))
-                .clamp(0.0, 1.0);
+            let t = (((p[0] - w[0][0]) * (w[1][0] - w[0][0]) + (p[1] - w[0][1]) * (w[1][1] - w[0][1])) / (len * len)).clamp(0.0, 1.0);
             let s = (s0 + t * len).clamp(from_s, to_s);
             let q = point_at(points, s);
             let d = dist2(p, q);
@@ -195,13 +177,15 @@ pub(crate) fn resample(points: &[[f64; 2]], n: usize) -> Vec<[f64; 2]> {
     let total = polyline_length(points);
     let n = n.max(2);
     (0..n)
-        .map(|k| {
-            if k + 1 == n {
-                points.last().copied().unwrap_or([0.0, 0.0])
-            } else {
-                point_at(points, total * k as f64 / (n - 1) as f64)
-            }
-        })
+        .map(
+            |k| {
+                if k + 1 == n {
+                    points.last().copied().unwrap_or([0.0, 0.0])
+                } else {
+                    point_at(points, total * k as f64 / (n - 1) as f64)
+                }
+            },
+        )
         .collect()
 }
 
@@ -218,12 +202,7 @@ mod tests {
             for i in 0..60 {
                 let outer = i < 2 || j < 2 || i >= 58 || j >= 38;
                 let divider = i == 20 && !(8..=20).contains(&j);
-                g.cells[j * 60 + i] = Cell {
-                    region: 1,
-                    solid: u16::from(outer || divider),
-                    bottom_m: 0.0,
-                    top_m: 2.6,
-                };
+                g.cells[j * 60 + i] = Cell { region: 1, solid: u16::from(outer || divider), bottom_m: 0.0, top_m: 2.6 };
             }
         }
         g
@@ -234,30 +213,21 @@ mod tests {
         let g = two_rooms();
         let walkable = walk::walkable_mask(&g, 0.18, 1.5);
         let clearance = walk::clearance_m(&g, 1.5);
-        let nav = NavGrid {
-            grid: &g,
-            walkable: &walkable,
-            clearance_m: &clearance,
-        };
+        let nav = NavGrid { grid: &g, walkable: &walkable, clearance_m: &clearance };
         let (start, goal) = (g.idx(10, 30), g.idx(45, 30));
         let (dist, pred) = dijkstra(&nav, start);
         let cells = extract(&pred, &dist, goal);
         assert_eq!(cells.first(), Some(&start));
         assert_eq!(cells.last(), Some(&goal));
         assert!(cells.iter().all(|&k| walkable[k]));
-        assert!(cells
-            .iter()
-            .any(|&k| g.ij(k).0 == 20 && (8..=20).contains(&g.ij(k).1)));
+        assert!(cells.iter().any(|&k| g.ij(k).0 == 20 && (8..=20).contains(&g.ij(k).1)));
         let pts = smooth(&nav, &cells);
         assert!(pts.len() >= 3 && pts.len() < 8, "{pts:?}");
         for w in pts.windows(2) {
             assert!(walk::segment_clear(&g, w[0], w[1], |k| walkable[k]));
         }
         let len = polyline_length(&pts);
-        assert!(
-            len > dist2(pts[0], pts[pts.len() - 1]) + 0.3 && len < 3.2,
-            "{len}"
-        );
+        assert!(len > dist2(pts[0], pts[pts.len() - 1]) + 0.3 && len < 3.2, "{len}");
         let rs = resample(&pts, 4);
         assert_eq!(rs[0], pts[0]);
         assert_eq!(rs[3], pts[pts.len() - 1]);

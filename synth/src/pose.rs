@@ -60,25 +60,13 @@ pub(crate) struct ReplayMismatch(pub String);
 
 /// The pose before every action: turns change the yaw by `turn_rad`, forward steps take the
 /// next logged location (which includes Habitat's sliding). `locations[0]` must be the start.
-pub(crate) fn replay_poses(
-    start_yaw_rad: f64,
-    actions: &[u8],
-    locations: &[[f64; 3]],
-    turn_rad: f64,
-) -> Result<Vec<Pose>, ReplayMismatch> {
+pub(crate) fn replay_poses(start_yaw_rad: f64, actions: &[u8], locations: &[[f64; 3]], turn_rad: f64) -> Result<Vec<Pose>, ReplayMismatch> {
     let forwards = actions.iter().filter(|&&a| a == MOVE_FORWARD).count();
     if locations.len() != forwards + 1 {
-        return Err(ReplayMismatch(format!(
-            "{} locations for {} forward steps (expected forward steps + 1)",
-            locations.len(),
-            forwards
-        )));
+        return Err(ReplayMismatch(format!("{} locations for {} forward steps (expected forward steps + 1)", locations.len(), forwards)));
     }
     let mut poses = Vec::with_capacity(actions.len());
-    let mut pose = Pose {
-        position: locations[0],
-        yaw_rad: start_yaw_rad,
-    };
+    let mut pose = Pose { position: locations[0], yaw_rad: start_yaw_rad };
     let mut next_location = 1;
     let mut net_turns: i64 = 0;
     for &a in actions {
@@ -115,10 +103,7 @@ mod tests {
         assert!((back[1] - q[1]).abs() < 1e-12 && (back[3] - q[3]).abs() < 1e-12);
         assert_eq!(forward_xz(0.0), [-0.0, -1.0]);
         let f = forward_xz(std::f64::consts::FRAC_PI_2);
-        assert!(
-            (f[0] + 1.0).abs() < 1e-12 && f[1].abs() < 1e-12,
-            "turning left from -Z faces -X"
-        );
+        assert!((f[0] + 1.0).abs() < 1e-12 && f[1].abs() < 1e-12, "turning left from -Z faces -X");
         assert!((yaw_of_direction(forward_xz(2.0)) - 2.0).abs() < 1e-12);
         assert!((wrap_angle(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
     }

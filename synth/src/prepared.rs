@@ -28,38 +28,19 @@ impl PreparedScene {
             .zip(&sem.objects)
             .filter(|(o, _)| o.kind == ObjectKind::Furniture)
             .map(|(o, s)| {
-                let region = scene
-                    .region(o.region)
-                    .map(|r| r.category.clone())
-                    .unwrap_or_default();
-                (
-                    o.category.clone(),
-                    region,
-                    [s.aabb.center[0], s.aabb.center[2]],
-                )
+                let region = scene.region(o.region).map(|r| r.category.clone()).unwrap_or_default();
+                (o.category.clone(), region, [s.aabb.center[0], s.aabb.center[2]])
             })
             .collect();
-        Self {
-            scene,
-            walkable,
-            clearance_m,
-            furniture,
-        }
+        Self { scene, walkable, clearance_m, furniture }
     }
 
     pub(crate) fn nav(&self) -> NavGrid<'_> {
-        NavGrid {
-            grid: &self.scene.grid,
-            walkable: &self.walkable,
-            clearance_m: &self.clearance_m,
-        }
+        NavGrid { grid: &self.scene.grid, walkable: &self.walkable, clearance_m: &self.clearance_m }
     }
 
     pub(crate) fn walkable_at(&self, x: f64, z: f64) -> bool {
-        self.scene
-            .grid
-            .idx_at(x, z)
-            .is_some_and(|k| self.walkable[k])
+        self.scene.grid.idx_at(x, z).is_some_and(|k| self.walkable[k])
     }
 }
 
@@ -79,9 +60,7 @@ pub(crate) fn meta_for(dataset: Dataset, image_size: u32) -> BundleMeta {
 /// A split name must be usable as a file-name part.
 pub(crate) fn check_split(split: &str) -> Result<(), SynthError> {
     if split.is_empty() || split.contains(['/', '\\']) || split.starts_with('.') {
-        return Err(SynthError::Options(format!(
-            "split {split:?} is not a plain file-name part"
-        )));
+        return Err(SynthError::Options(format!("split {split:?} is not a plain file-name part")));
     }
     Ok(())
 }

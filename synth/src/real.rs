@@ -41,8 +41,7 @@ struct Inputs {
 
 /// Every file under `dir` (recursively) named exactly `name`, sorted.
 fn find_named(dir: &Path, name: &str, out: &mut Vec<PathBuf>) -> Result<(), SynthError> {
-    let entries = std::fs::read_dir(dir)
-        .map_err(|e| SynthError::io("list the episodes directory", dir, e))?;
+    let entries = std::fs::read_dir(dir).map_err(|e| SynthError::io("list the episodes directory", dir, e))?;
     let mut paths = Vec::new();
     for entry in entries {
         let entry = entry.map_err(|e| SynthError::io("list the episodes directory", dir, e))?;
@@ -64,15 +63,8 @@ fn find_one(dir: &Path, name: String) -> Result<PathBuf, SynthError> {
     find_named(dir, &name, &mut found)?;
     match found.len() {
         1 => Ok(found.remove(0)),
-        0 => Err(SynthError::InputMissing {
-            name,
-            dir: dir.to_path_buf(),
-        }),
-        count => Err(SynthError::InputAmbiguous {
-            name,
-            count,
-            dir: dir.to_path_buf(),
-        }),
+        0 => Err(SynthError::InputMissing { name, dir: dir.to_path_buf() }),
+        count => Err(SynthError::InputAmbiguous { name, count, dir: dir.to_path_buf() }),
     }
 }
 
@@ -96,9 +88,7 @@ struct Served {
 }
 
 fn height_span(points: impl Iterator<Item = f64>) -> f64 {
-    let (lo, hi) = points.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| {
-        (lo.min(y), hi.max(y))
-    });
+    let (lo, hi) = points.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| (lo.min(y), hi.max(y)));
     hi - lo
 }
 
@@ -109,10 +99,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// Checks an episode's ground truth and floor; Ok(served) or the reason it is not served.
 fn classify(ep: &EpisodeRecord, gt: &GtFile, turn_rad: f64) -> Result<Served, String> {
-    if ep.episode_id.is_empty()
-        || ep.episode_id.contains(['/', '\\'])
-        || ep.episode_id.starts_with('.')
-    {
+    if ep.episode_id.is_empty() || ep.episode_id.contains(['/', '\\']) || ep.episode_id.starts_with('.') {
         return Err("the episode id cannot name a replay file".into());
     }
     let entry = match gt.get(&ep.episode_id) {
@@ -129,39 +116,31 @@ fn classify(ep: &EpisodeRecord, gt: &GtFile, turn_rad: f64) -> Result<Served, St
     if actions.last() != Some(&STOP) || actions.iter().filter(|&&a| a == STOP).count() != 1 {
         return Err("actions do not end in exactly one STOP".into());
     }
-    let all_finite = entry
-        .locations
-        .iter()
-        .flatten()
-        .chain(&ep.start_position)
-        .chain(ep.reference_path.iter().flatten())
-        .all(|c| c.is_finite());
+    let all_finite =
+        entry.locations.iter().flatten().chain(&ep.start_position).chain(ep.reference_path.iter().flatten()).all(|c| c.is_finite());
     if !all_finite || !ep.start_rotation.iter().all(|c| c.is_finite()) {
         return Err("a position or rotation is not finite".into());
     }
     let first = entry.locations.first().ok_or("no GT locations")?;
-    let off = ((first[0] - ep.start_position[0]).powi(2)
-        + (first[1] - ep.start_position[1]).powi(2)
-        + (first[2] - ep.start_position[2]).powi(2))
-    .sqrt();
+    let off =
+        ((first[0] - ep.start_position[0]).powi(2) + (first[1] - ep.start_position[1]).powi(2) + (first[2] - ep.start_position[2]).powi(2))
+            .sqrt();
     if off > START_TOLERANCE_M {
         return Err(format!("GT locations[0] is {off:.3} m from start_position"));
     }
     let start_yaw = pose::yaw_from_quat(ep.start_rotation);
-    let poses =
-        pose::replay_poses(start_yaw, &actions, &entry.locations, turn_rad).map_err(|e| e.0)?;
+    let poses = pose::replay_poses(start_yaw, &actions, &entry.locations, turn_rad).map_err(|e| e.0)?;
     let span = height_span(entry.locations.iter().map(|p| p[1]));
     if span > MAX_HEIGHT_SPAN_M {
-        return Err(format!("GT locations span {span:.2} m in height (stairs or a change of floor); only single-floor episodes are served"));
+        return Err(format!(
+            "GT locations span {span:.2} m in height (stairs or a change of floor); only single-floor episodes are served"
+        ));
     }
-    let ref_span = height_span(
-        ep.reference_path
-            .iter()
-            .chain(&entry.locations)
-            .map(|p| p[1]),
-    );
+    let ref_span = height_span(ep.reference_path.iter().chain(&entry.locations).map(|p| p[1]));
     if ref_span > MAX_HEIGHT_SPAN_M {
-        return Err(format!("reference path spans {ref_span:.2} m in height (stairs or a change of floor); only single-floor episodes are served"));
+        return Err(format!(
+            "reference path spans {ref_span:.2} m in height (stairs or a change of floor); only single-floor episodes are served"
+        ));
     }
     Ok(Served {
         id: ep.episode_id.clone(),
@@ -178,9 +157,7 @@ fn copy_input(from: &Path, to: &Path) -> Result<(), SynthError> {
     if let Some(parent) = to.parent() {
         output::create_dir(parent)?;
     }
-    std::fs::copy(from, to)
-        .map(|_| ())
-        .map_err(|e| SynthError::io("copy an input file", from, e))
+    std::fs::copy(from, to).map(|_| ()).map_err(|e| SynthError::io("copy an input file", from, e))
 }
 
 /// Picks the served episodes in file order; fills `unserved` with the rest that were examined.
@@ -210,7 +187,13 @@ fn select(
             Ok(s) => {
                 let floor = *floors.entry(s.scan.clone()).or_insert(s.floor_y);
                 if (s.floor_y - floor).abs() > MAX_HEIGHT_SPAN_M {
-                    unserved.push((s.id, format!("lies on another floor (y = {:.2} m) than the one carved for scan {} (y = {floor:.2} m)", s.floor_y, s.scan)));
+                    unserved.push((
+                        s.id,
+                        format!(
+                            "lies on another floor (y = {:.2} m) than the one carved for scan {} (y = {floor:.2} m)",
+                            s.floor_y, s.scan
+                        ),
+                    ));
                 } else {
                     served.push(s);
                 }
@@ -225,11 +208,7 @@ fn select(
 /// reference paths, every GT location, and the reference points as room seeds.
 fn carve_input(episodes: &[&Served]) -> CarveInput {
     let xz = |p: &[f64; 3]| [p[0], p[2]];
-    let mut input = CarveInput {
-        polylines: Vec::new(),
-        points: Vec::new(),
-        ref_points: Vec::new(),
-    };
+    let mut input = CarveInput { polylines: Vec::new(), points: Vec::new(), ref_points: Vec::new() };
     for e in episodes {
         let locations: Vec<[f64; 2]> = e.locations.iter().map(xz).collect();
         input.polylines.push(carve::smooth_polyline(&locations, 4));
@@ -241,11 +220,7 @@ fn carve_input(episodes: &[&Served]) -> CarveInput {
 }
 
 /// One scene per scan with a served episode, in order of the scan's first served episode.
-fn carve_scans(
-    served: &[Served],
-    seed: u64,
-    meta: &BundleMeta,
-) -> Result<(Vec<String>, Vec<PreparedScene>), SynthError> {
+fn carve_scans(served: &[Served], seed: u64, meta: &BundleMeta) -> Result<(Vec<String>, Vec<PreparedScene>), SynthError> {
     let mut scans: Vec<String> = Vec::new();
     for s in served {
         if !scans.contains(&s.scan) {
@@ -258,9 +233,7 @@ fn carve_scans(
             let eps: Vec<&Served> = served.iter().filter(|s| &s.scan == scan).collect();
             let floor_y = eps.first().map_or(0.0, |e| e.floor_y);
             let scene = carve::carve(scan, floor_y, &carve_input(&eps), seed, meta.agent.height_m)
-                .map_err(|_| SynthError::TooManyObjects {
-                    scene: scan.clone(),
-                })?;
+                .map_err(|_| SynthError::TooManyObjects { scene: scan.clone() })?;
             Ok(PreparedScene::new(scene, meta))
         })
         .collect::<Result<_, SynthError>>()?;
@@ -280,16 +253,10 @@ fn on_navmesh<'a>(
         let Some(scene) = scans.iter().position(|x| x == &s.scan).map(|k| &scenes[k]) else {
             continue;
         };
-        if s.poses
-            .iter()
-            .all(|p| scene.walkable_at(p.position[0], p.position[2]))
-        {
+        if s.poses.iter().all(|p| scene.walkable_at(p.position[0], p.position[2])) {
             out.push((s, scene));
         } else {
-            unserved.push((
-                s.id.clone(),
-                "a GT location is not walkable in the carved scene".into(),
-            ));
+            unserved.push((s.id.clone(), "a GT location is not walkable in the carved scene".into()));
         }
     }
     out
@@ -314,35 +281,17 @@ pub(crate) fn write(out_dir: &Path, opts: &FromEpisodesOptions) -> Result<SynthR
     let bad: Vec<(usize, String, String)> = file
         .bad_entries
         .iter()
-        .map(|b| {
-            (
-                b.index,
-                b.episode_id
-                    .clone()
-                    .unwrap_or_else(|| format!("entry #{}", b.index)),
-                b.message.clone(),
-            )
-        })
+        .map(|b| (b.index, b.episode_id.clone().unwrap_or_else(|| format!("entry #{}", b.index)), b.message.clone()))
         .collect();
     let mut unserved = Vec::new();
-    let served = select(
-        &file.episodes,
-        &bad,
-        &gt,
-        opts.limit.unwrap_or(usize::MAX),
-        turn_rad,
-        &mut unserved,
-    );
+    let served = select(&file.episodes, &bad, &gt, opts.limit.unwrap_or(usize::MAX), turn_rad, &mut unserved);
 
     output::prepare_out_dir(out_dir)?;
     let layout = BundleLayout::new(out_dir);
     output::write_meta(&layout, &meta)?;
     copy_input(&inputs.episodes, &layout.episodes(&opts.split))?;
     copy_input(&inputs.gt, &layout.gt(&opts.split))?;
-    copy_input(
-        &inputs.fgr2r,
-        &layout.subinstructions(Dataset::R2r, &opts.split),
-    )?;
+    copy_input(&inputs.fgr2r, &layout.subinstructions(Dataset::R2r, &opts.split))?;
 
     let (scans, ctxs) = carve_scans(&served, opts.seed, &meta)?;
     let replayed = on_navmesh(&served, &scans, &ctxs, &mut unserved);
@@ -352,24 +301,10 @@ pub(crate) fn write(out_dir: &Path, opts: &FromEpisodesOptions) -> Result<SynthR
     let cam = Camera::from_meta(&meta);
     let frames: Vec<usize> = replayed
         .par_iter()
-        .map(|&(s, ctx)| {
-            output::write_replay(
-                &layout,
-                &opts.split,
-                &s.id,
-                &ctx.scene,
-                &s.poses,
-                &s.actions,
-                &cam,
-            )
-        })
+        .map(|&(s, ctx)| output::write_replay(&layout, &opts.split, &s.id, &ctx.scene, &s.poses, &s.actions, &cam))
         .collect::<Result<_, _>>()?;
-    let report = SynthReport {
-        episodes_written: replayed.len(),
-        frames_written: frames.iter().sum(),
-        scenes_written: ctxs.len(),
-        unserved,
-    };
+    let report =
+        SynthReport { episodes_written: replayed.len(), frames_written: frames.iter().sum(), scenes_written: ctxs.len(), unserved };
     let generator = json!({
         "mode": "from_episodes",
         "seed": opts.seed,

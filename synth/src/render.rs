@@ -46,11 +46,7 @@ impl Camera {
     #[cfg(test)]
     pub(crate) fn ray(&self, u: u32, v: u32) -> [f64; 3] {
         let f = self.focal_px();
-        [
-            (f64::from(u) + 0.5 - 0.5 * f64::from(self.width)) / f,
-            -(f64::from(v) + 0.5 - 0.5 * f64::from(self.height)) / f,
-            -1.0,
-        ]
+        [(f64::from(u) + 0.5 - 0.5 * f64::from(self.width)) / f, -(f64::from(v) + 0.5 - 0.5 * f64::from(self.height)) / f, -1.0]
     }
 }
 
@@ -112,12 +108,7 @@ fn side_light(grid: &Grid, i: isize, j: isize, face: Face) -> f64 {
     for dj in -R..=R {
         for di in -R..=R {
             let (a, b) = (i + di, j + dj);
-            if a >= 0
-                && b >= 0
-                && (a as usize) < grid.nx
-                && (b as usize) < grid.nz
-                && grid.cell(a as usize, b as usize).solid == id
-            {
+            if a >= 0 && b >= 0 && (a as usize) < grid.nx && (b as usize) < grid.nz && grid.cell(a as usize, b as usize).solid == id {
                 let (x, z) = (di as f64, dj as f64);
                 n += 1.0;
                 sx += x;
@@ -150,13 +141,7 @@ const MARCH_LIMIT_M: f64 = 60.0;
 /// Collects the solid segments along the ray `origin + t·dir` (t = z-depth) until a
 /// floor-to-ceiling solid; returns how far the ray stayed inside the grid (infinite when it
 /// ended on such a solid).
-fn march(
-    grid: &Grid,
-    ceiling_m: f64,
-    origin: [f64; 2],
-    dir: [f64; 2],
-    segs: &mut Vec<Segment>,
-) -> f64 {
+fn march(grid: &Grid, ceiling_m: f64, origin: [f64; 2], dir: [f64; 2], segs: &mut Vec<Segment>) -> f64 {
     segs.clear();
     let c = grid.cell_m;
     let gx = (origin[0] - grid.origin_x) / c;
@@ -184,24 +169,10 @@ fn march(
         if cell.solid != 0 {
             let (bottom, top) = (f64::from(cell.bottom_m), f64::from(cell.top_m));
             match segs.last_mut() {
-                Some(s)
-                    if s.t1 == t
-                        && s.id == cell.solid
-                        && s.bottom_m == bottom
-                        && s.top_m == top =>
-                {
-                    s.t1 = t_next
-                }
+                Some(s) if s.t1 == t && s.id == cell.solid && s.bottom_m == bottom && s.top_m == top => s.t1 = t_next,
                 _ => {
                     let side_light = side_light(grid, i, j, face);
-                    segs.push(Segment {
-                        t0: t,
-                        t1: t_next,
-                        id: cell.solid,
-                        bottom_m: bottom,
-                        top_m: top,
-                        side_light,
-                    });
+                    segs.push(Segment { t0: t, t1: t_next, id: cell.solid, bottom_m: bottom, top_m: top, side_light });
                 }
             }
             if cell.is_full_height(ceiling_m) {
@@ -241,11 +212,7 @@ fn resolve(segs: &[Segment], inside_until: f64, b: f64, cam_h: f64, ceiling_m: f
         }
         let y0 = cam_h + b * s.t0;
         if y0 >= s.bottom_m && y0 <= s.top_m {
-            return Hit::Side {
-                t: s.t0,
-                id: s.id,
-                light: s.side_light,
-            };
+            return Hit::Side { t: s.t0, id: s.id, light: s.side_light };
         }
         if b < 0.0 && y0 > s.top_m {
             let t = (s.top_m - cam_h) / b;
@@ -271,11 +238,7 @@ fn resolve(segs: &[Segment], inside_until: f64, b: f64, cam_h: f64, ceiling_m: f
 /// Renders one frame of `scene` from `pose`.
 pub(crate) fn render(scene: &Scene, pose: &Pose, cam: &Camera) -> Frame {
     let (w, h) = (cam.width as usize, cam.height as usize);
-    let mut frame = Frame {
-        rgb: vec![0; 3 * w * h],
-        depth_mm: vec![0; w * h],
-        semantic: vec![0; w * h],
-    };
+    let mut frame = Frame { rgb: vec![0; 3 * w * h], depth_mm: vec![0; w * h], semantic: vec![0; w * h] };
     let f = cam.focal_px();
     let fwd = pose.forward_xz();
     let right = [pose.yaw_rad.cos(), -pose.yaw_rad.sin()];
@@ -310,24 +273,13 @@ fn floor_i64(x: f64) -> i64 {
 }
 
 /// Depth, semantic id and colour of a hit (None for the void).
-fn shade(
-    scene: &Scene,
-    hit: Hit,
-    origin: [f64; 2],
-    dir: [f64; 2],
-    cam_h: f64,
-    b: f64,
-) -> Option<(f64, u16, [u8; 3])> {
+fn shade(scene: &Scene, hit: Hit, origin: [f64; 2], dir: [f64; 2], cam_h: f64, b: f64) -> Option<(f64, u16, [u8; 3])> {
     let (t, id, light) = match hit {
         Hit::Void => return None,
         Hit::Side { t, id, light } => {
             let y = cam_h + b * t;
             // A little darker near the floor, as under indirect light.
-            (
-                t,
-                id,
-                light * (0.88 + 0.12 * (y / scene.ceiling_m).clamp(0.0, 1.0)),
-            )
+            (t, id, light * (0.88 + 0.12 * (y / scene.ceiling_m).clamp(0.0, 1.0)))
         }
         Hit::Top { t, id } => (t, id, 1.05),
         Hit::Bottom { t, id } => (t, id, 0.55),
@@ -372,40 +324,19 @@ mod tests {
                 }
             }
         }
-        let table = s
-            .add_furniture(
-                "table",
-                r,
-                CellRect {
-                    i0: 100,
-                    j0: 60,
-                    i1: 110,
-                    j1: 70,
-                },
-                [0.0, 0.75],
-            )
-            .unwrap();
+        let table = s.add_furniture("table", r, CellRect { i0: 100, j0: 60, i1: 110, j1: 70 }, [0.0, 0.75]).unwrap();
         (s, table)
     }
 
     fn cam() -> Camera {
-        Camera {
-            width: 224,
-            height: 224,
-            hfov_rad: 90f64.to_radians(),
-            height_m: 1.25,
-            depth_max_m: 10.0,
-        }
+        Camera { width: 224, height: 224, hfov_rad: 90f64.to_radians(), height_m: 1.25, depth_max_m: 10.0 }
     }
 
     #[test]
     fn facing_a_wall_gives_its_distance_as_constant_z_depth() {
         let (s, _) = room();
         // Facing -Z (yaw 0) from z = 2.1: the wall face is at z = 0.1, 2.0 m ahead.
-        let pose = Pose {
-            position: [3.0, 0.0, 2.1],
-            yaw_rad: 0.0,
-        };
+        let pose = Pose { position: [3.0, 0.0, 2.1], yaw_rad: 0.0 };
         let fr = render(&s, &pose, &cam());
         let wall = s.regions[0].wall_obj;
         let at = |u: usize, v: usize| (fr.depth_mm[v * 224 + u], fr.semantic[v * 224 + u]);
@@ -428,37 +359,18 @@ mod tests {
         let (s, table) = room();
         // Table footprint x in [5.0, 5.5], z in [3.0, 3.5]. Standing at (4.0, 2.0) facing -X
         // (yaw +90 deg), +Z is to the agent's left, -Z to its right: the table is on the left.
-        let pose = Pose {
-            position: [4.0, 0.0, 2.0],
-            yaw_rad: std::f64::consts::FRAC_PI_2,
-        };
+        let pose = Pose { position: [4.0, 0.0, 2.0], yaw_rad: std::f64::consts::FRAC_PI_2 };
         let fr = render(&s, &pose, &cam());
         assert!(!fr.semantic.contains(&table), "behind the agent");
-        let pose = Pose {
-            position: [4.0, 0.0, 2.0],
-            yaw_rad: -std::f64::consts::FRAC_PI_2,
-        };
+        let pose = Pose { position: [4.0, 0.0, 2.0], yaw_rad: -std::f64::consts::FRAC_PI_2 };
         let fr = render(&s, &pose, &cam());
         // Facing +X: +Z is to the right, so the table (z > 3) is in the right half.
-        let cols: Vec<usize> = (0..224 * 224)
-            .filter(|&k| fr.semantic[k] == table)
-            .map(|k| k % 224)
-            .collect();
-        assert!(
-            cols.len() > 150 && cols.iter().all(|&u| u >= 112),
-            "{}",
-            cols.len()
-        );
+        let cols: Vec<usize> = (0..224 * 224).filter(|&k| fr.semantic[k] == table).map(|k| k % 224).collect();
+        assert!(cols.len() > 150 && cols.iter().all(|&u| u >= 112), "{}", cols.len());
         // Its top face is seen from above: rows below the horizon only.
-        assert!((0..224 * 224)
-            .filter(|&k| fr.semantic[k] == table)
-            .all(|k| k / 224 >= 112));
+        assert!((0..224 * 224).filter(|&k| fr.semantic[k] == table).all(|k| k / 224 >= 112));
         // Depth to the table's near face (x = 5.0) along the centre row is >= 1.0 m.
-        let near = (0..224 * 224)
-            .filter(|&k| fr.semantic[k] == table)
-            .map(|k| fr.depth_mm[k])
-            .min()
-            .unwrap();
+        let near = (0..224 * 224).filter(|&k| fr.semantic[k] == table).map(|k| fr.depth_mm[k]).min().unwrap();
         assert!(near >= 1000, "{near}");
     }
 
@@ -472,16 +384,10 @@ mod tests {
             }
         }
         // No walls: looking along +X the horizon rows leave the grid.
-        let pose = Pose {
-            position: [0.5, 0.0, 0.5],
-            yaw_rad: -std::f64::consts::FRAC_PI_2,
-        };
+        let pose = Pose { position: [0.5, 0.0, 0.5], yaw_rad: -std::f64::consts::FRAC_PI_2 };
         let fr = render(&s, &pose, &cam());
         assert_eq!(fr.depth_mm[112 * 224 + 112], 0);
         assert!(fr.depth_mm.iter().all(|&d| d <= 10_000));
-        assert_eq!(
-            fr.depth_mm[223 * 224 + 112],
-            ((1.25 / -cam().ray(112, 223)[1]) * 1000.0).round() as u16
-        );
+        assert_eq!(fr.depth_mm[223 * 224 + 112], ((1.25 / -cam().ray(112, 223)[1]) * 1000.0).round() as u16);
     }
 }

@@ -26,9 +26,7 @@ pub(crate) fn mix64(mut z: u64) -> u64 {
 /// FNV-1a of a string: stable across platforms and Rust releases (std's hashers are not), used
 /// to key streams by scan names and real episode ids.
 pub(crate) fn key_of_str(s: &str) -> u64 {
-    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
-    })
+    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
 /// One random stream.
@@ -49,10 +47,7 @@ impl KeyedRng {
 
     /// A derived stream, e.g. one per attempt or per item, without consuming draws of `self`.
     pub(crate) fn child(&self, index: u64) -> Self {
-        Self {
-            key: mix64(self.key ^ mix64(index.wrapping_add(0x5851_f42d_4c95_7f2d))),
-            counter: 0,
-        }
+        Self { key: mix64(self.key ^ mix64(index.wrapping_add(0x5851_f42d_4c95_7f2d))), counter: 0 }
     }
 
     pub(crate) fn next_u64(&mut self) -> u64 {
@@ -121,9 +116,7 @@ mod tests {
         let mut other_seed = KeyedRng::new(8, 1, 2, Purpose::StartGoal);
         assert_ne!(a[0], other_seed.next_u64());
         let mut r = KeyedRng::new(7, 1, 2, Purpose::StartGoal);
-        assert!((0..1000)
-            .map(|_| r.uniform())
-            .all(|u| (0.0..1.0).contains(&u)));
+        assert!((0..1000).map(|_| r.uniform()).all(|u| (0.0..1.0).contains(&u)));
         assert_eq!(key_of_str("abc"), key_of_str("abc"));
         assert_ne!(key_of_str("abc"), key_of_str("abd"));
     }

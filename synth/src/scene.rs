@@ -59,31 +59,20 @@ pub(crate) struct IdsExhausted;
 
 impl Scene {
     pub(crate) fn new(name: &str, grid: Grid, floor_y: f64) -> Self {
-        Self {
-            name: name.to_string(),
-            grid,
-            floor_y,
-            ceiling_m: CEILING_M,
-            regions: Vec::new(),
-            objects: Vec::new(),
-        }
+        Self { name: name.to_string(), grid, floor_y, ceiling_m: CEILING_M, regions: Vec::new(), objects: Vec::new() }
     }
 
     pub(crate) fn region(&self, id: u16) -> Option<&RegionInfo> {
-        id.checked_sub(1)
-            .and_then(|k| self.regions.get(usize::from(k)))
+        id.checked_sub(1).and_then(|k| self.regions.get(usize::from(k)))
     }
 
     pub(crate) fn object(&self, id: u16) -> Option<&ObjectInfo> {
-        id.checked_sub(1)
-            .and_then(|k| self.objects.get(usize::from(k)))
+        id.checked_sub(1).and_then(|k| self.objects.get(usize::from(k)))
     }
 
     /// Region of the floor cell under world (x, z); 0 outside.
     pub(crate) fn region_at(&self, x: f64, z: f64) -> u16 {
-        self.grid
-            .cell_at(x, z)
-            .map_or(0, |(i, j)| self.grid.cell(i, j).region)
+        self.grid.cell_at(x, z).map_or(0, |(i, j)| self.grid.cell(i, j).region)
     }
 
     fn push_object(
@@ -95,15 +84,7 @@ impl Scene {
         extent_m: [f64; 2],
     ) -> Result<u16, IdsExhausted> {
         let id = u16::try_from(self.objects.len() + 1).map_err(|_| IdsExhausted)?;
-        self.objects.push(ObjectInfo {
-            id,
-            category: category.to_string(),
-            region,
-            kind,
-            rgb,
-            bottom_m: extent_m[0],
-            top_m: extent_m[1],
-        });
+        self.objects.push(ObjectInfo { id, category: category.to_string(), region, kind, rgb, bottom_m: extent_m[0], top_m: extent_m[1] });
         Ok(id)
     }
 
@@ -114,32 +95,14 @@ impl Scene {
         let ceiling = self.ceiling_m;
         let floor_obj = self.push_object("floor", id, ObjectKind::Floor, floor_rgb, [0.0, 0.0])?;
         let wall_obj = self.push_object("wall", id, ObjectKind::Wall, wall_rgb, [0.0, ceiling])?;
-        let ceiling_obj = self.push_object(
-            "ceiling",
-            id,
-            ObjectKind::Ceiling,
-            palette::category_rgb("ceiling"),
-            [ceiling, ceiling],
-        )?;
-        self.regions.push(RegionInfo {
-            id,
-            category: category.to_string(),
-            floor_obj,
-            wall_obj,
-            ceiling_obj,
-        });
+        let ceiling_obj = self.push_object("ceiling", id, ObjectKind::Ceiling, palette::category_rgb("ceiling"), [ceiling, ceiling])?;
+        self.regions.push(RegionInfo { id, category: category.to_string(), floor_obj, wall_obj, ceiling_obj });
         Ok(id)
     }
 
     /// Adds a furniture box over `rect` from `bottom_m` to `top_m` above the floor, overwriting
     /// the solids of those cells (callers check that the cells are free).
-    pub(crate) fn add_furniture(
-        &mut self,
-        category: &str,
-        region: u16,
-        rect: CellRect,
-        extent_m: [f64; 2],
-    ) -> Result<u16, IdsExhausted> {
+    pub(crate) fn add_furniture(&mut self, category: &str, region: u16, rect: CellRect, extent_m: [f64; 2]) -> Result<u16, IdsExhausted> {
         let rgb = jitter(palette::category_rgb(category), self.objects.len() as u32);
         let id = self.push_object(category, region, ObjectKind::Furniture, rgb, extent_m)?;
         for (i, j) in rect.cells() {
@@ -154,11 +117,7 @@ impl Scene {
     /// Takes out the furniture added last, over `rect` (placed only on empty cells, so the
     /// cells become empty again).
     pub(crate) fn remove_last_furniture(&mut self, rect: CellRect) {
-        if self
-            .objects
-            .last()
-            .is_some_and(|o| o.kind == ObjectKind::Furniture)
-        {
+        if self.objects.last().is_some_and(|o| o.kind == ObjectKind::Furniture) {
             self.objects.pop();
             for (i, j) in rect.cells() {
                 let c = self.grid.cell_mut(i, j);
@@ -188,16 +147,10 @@ impl Scene {
         for j in 0..g.nz {
             for i in 0..g.nx {
                 let c = g.cell(i, j);
-                if let Some(b) = usize::from(c.region)
-                    .checked_sub(1)
-                    .and_then(|k| region_box.get_mut(k))
-                {
+                if let Some(b) = usize::from(c.region).checked_sub(1).and_then(|k| region_box.get_mut(k)) {
                     b.add(i, j);
                 }
-                if let Some(b) = usize::from(c.solid)
-                    .checked_sub(1)
-                    .and_then(|k| object_box.get_mut(k))
-                {
+                if let Some(b) = usize::from(c.solid).checked_sub(1).and_then(|k| object_box.get_mut(k)) {
                     b.add(i, j);
                 }
             }
@@ -207,29 +160,18 @@ impl Scene {
             .regions
             .iter()
             .zip(&region_box)
-            .map(|(r, b)| SemanticRegion {
-                id: u32::from(r.id),
-                category: r.category.clone(),
-                aabb: b.aabb(g, y0, [0.0, self.ceiling_m]),
-            })
+            .map(|(r, b)| SemanticRegion { id: u32::from(r.id), category: r.category.clone(), aabb: b.aabb(g, y0, [0.0, self.ceiling_m]) })
             .collect();
         let objects = self
             .objects
             .iter()
             .zip(&object_box)
             .map(|(o, b)| {
-                let region_cells = usize::from(o.region)
-                    .checked_sub(1)
-                    .and_then(|k| region_box.get(k))
-                    .copied()
-                    .unwrap_or(CellBox::EMPTY);
+                let region_cells = usize::from(o.region).checked_sub(1).and_then(|k| region_box.get(k)).copied().unwrap_or(CellBox::EMPTY);
                 let (cells, extent) = match o.kind {
                     ObjectKind::Floor => (region_cells, [0.0, 0.0]),
                     ObjectKind::Ceiling => (region_cells, [self.ceiling_m, self.ceiling_m]),
-                    ObjectKind::Wall => (
-                        if b.is_empty() { region_cells } else { *b },
-                        [0.0, self.ceiling_m],
-                    ),
+                    ObjectKind::Wall => (if b.is_empty() { region_cells } else { *b }, [0.0, self.ceiling_m]),
                     ObjectKind::Furniture => (*b, [o.bottom_m, o.top_m]),
                 };
                 SemanticObject {
@@ -252,10 +194,7 @@ struct CellBox {
 }
 
 impl CellBox {
-    const EMPTY: CellBox = CellBox {
-        lo: [usize::MAX; 2],
-        hi: [0; 2],
-    };
+    const EMPTY: CellBox = CellBox { lo: [usize::MAX; 2], hi: [0; 2] };
 
     fn is_empty(&self) -> bool {
         self.lo[0] > self.hi[0]
@@ -270,17 +209,10 @@ impl CellBox {
         let (lo, hi) = if self.is_empty() {
             ([0.0, 0.0], [0.0, 0.0])
         } else {
-            (
-                g.corner(self.lo[0], self.lo[1]),
-                g.corner(self.hi[0] + 1, self.hi[1] + 1),
-            )
+            (g.corner(self.lo[0], self.lo[1]), g.corner(self.hi[0] + 1, self.hi[1] + 1))
         };
         Aabb {
-            center: [
-                0.5 * (lo[0] + hi[0]),
-                floor_y + 0.5 * (extent_m[0] + extent_m[1]),
-                0.5 * (lo[1] + hi[1]),
-            ],
+            center: [0.5 * (lo[0] + hi[0]), floor_y + 0.5 * (extent_m[0] + extent_m[1]), 0.5 * (lo[1] + hi[1])],
             size: [hi[0] - lo[0], extent_m[1] - extent_m[0], hi[1] - lo[1]],
         }
     }
@@ -300,14 +232,7 @@ fn structure_colours(category: &str, region: u16) -> ([f32; 3], [f32; 3]) {
         _ => [0.65, 0.65, 0.65],
     };
     let floor = blend(palette::category_rgb("floor"), tint, 0.55);
-    let wall = jitter(
-        blend(
-            palette::category_rgb("wall"),
-            [tint[0] * 1.2, tint[1] * 1.2, tint[2] * 1.2],
-            0.3,
-        ),
-        u32::from(region),
-    );
+    let wall = jitter(blend(palette::category_rgb("wall"), [tint[0] * 1.2, tint[1] * 1.2, tint[2] * 1.2], 0.3), u32::from(region));
     (floor, wall)
 }
 
@@ -336,34 +261,15 @@ mod tests {
             }
         }
         s.set_wall(0, 0, 0.0);
-        let sofa = s
-            .add_furniture(
-                "sofa",
-                r,
-                CellRect {
-                    i0: 2,
-                    j0: 3,
-                    i1: 6,
-                    j1: 5,
-                },
-                [0.0, 0.8],
-            )
-            .unwrap();
+        let sofa = s.add_furniture("sofa", r, CellRect { i0: 2, j0: 3, i1: 6, j1: 5 }, [0.0, 0.8]).unwrap();
         let sem = s.semantics();
         sem.validate().unwrap();
         assert_eq!(sem.objects.len(), 4);
         assert_eq!(sem.regions[0].category, "family room/lounge");
-        let o = sem
-            .objects
-            .iter()
-            .find(|o| o.id == u32::from(sofa))
-            .unwrap();
+        let o = sem.objects.iter().find(|o| o.id == u32::from(sofa)).unwrap();
         assert_eq!(o.region, Some(u32::from(r)));
         let (lo, hi) = (o.aabb.min(), o.aabb.max());
-        assert!(
-            (lo[0] + 0.8).abs() < 1e-9 && (hi[0] + 0.4).abs() < 1e-9,
-            "{lo:?} {hi:?}"
-        );
+        assert!((lo[0] + 0.8).abs() < 1e-9 && (hi[0] + 0.4).abs() < 1e-9, "{lo:?} {hi:?}");
         assert!((lo[1] - 0.5).abs() < 1e-9 && (hi[1] - 1.3).abs() < 1e-9);
         assert!((lo[2] - 2.3).abs() < 1e-9 && (hi[2] - 2.5).abs() < 1e-9);
         let floor = sem.objects.iter().find(|o| o.category == "floor").unwrap();

@@ -51,16 +51,13 @@ pub(crate) fn synth_scene_name(index: usize) -> String {
 
 fn check_options(opts: &SynthOptions) -> Result<(), SynthError> {
     if opts.scenes == 0 || opts.scenes > 999 {
-        return Err(SynthError::Options(format!(
-            "scenes must be in 1..=999, got {}",
-            opts.scenes
-        )));
+        return Err(SynthError::Options(format!("scenes must be in 1..=999, got {}", opts.scenes)));
     }
     if !(16..=2048).contains(&opts.image_size) {
-        return Err(SynthError::Options(format!(
-            "image_size must be in 16..=2048, got {}",
-            opts.image_size
-        )));
+        return Err(SynthError::Options(format!("image_size must be in 16..=2048, got {}", opts.image_size)));
+    }
+    if !(0.5..=4.0).contains(&opts.room_scale) {
+        return Err(SynthError::Options(format!("room_scale must be in 0.5..=4, got {}", opts.room_scale)));
     }
     check_split(&opts.split)
 }
@@ -73,11 +70,7 @@ fn endpoint_cells(ctx: &PreparedScene) -> Vec<(u16, Vec<usize>)> {
         .iter()
         .map(|r| {
             let cells = (0..g.len())
-                .filter(|&k| {
-                    ctx.walkable[k]
-                        && ctx.clearance_m[k] >= ENDPOINT_CLEARANCE_M
-                        && g.cells[k].region == r.id
-                })
+                .filter(|&k| ctx.walkable[k] && ctx.clearance_m[k] >= ENDPOINT_CLEARANCE_M && g.cells[k].region == r.id)
                 .collect();
             (r.id, cells)
         })
@@ -86,17 +79,10 @@ fn endpoint_cells(ctx: &PreparedScene) -> Vec<(u16, Vec<usize>)> {
 }
 
 /// A start/goal pair's path and follower run, if the follower reaches the goal.
-fn try_pair(
-    ctx: &PreparedScene,
-    cells: &[usize],
-    start_yaw_rad: f64,
-    motion: &Motion,
-) -> Option<(Vec<[f64; 2]>, Follow)> {
+fn try_pair(ctx: &PreparedScene, cells: &[usize], start_yaw_rad: f64, motion: &Motion) -> Option<(Vec<[f64; 2]>, Follow)> {
     let nav = ctx.nav();
     let waypoints = path::smooth(&nav, cells);
-    let follow = follower::follow(&waypoints, start_yaw_rad, motion, &|x, z| {
-        ctx.walkable_at(x, z)
-    })?;
+    let follow = follower::follow(&waypoints, start_yaw_rad, motion, &|x, z| ctx.walkable_at(x, z))?;
     Some((waypoints, follow))
 }
 
@@ -114,8 +100,7 @@ fn plan_route(
     let nav = ctx.nav();
     let mut best: Option<(usize, Vec<[f64; 2]>, Follow, f64)> = None;
     for attempt in 0..ATTEMPTS {
-        let mut rng =
-            KeyedRng::new(seed, scene_index as u64, k as u64, Purpose::StartGoal).child(attempt);
+        let mut rng = KeyedRng::new(seed, scene_index as u64, k as u64, Purpose::StartGoal).child(attempt);
         let Some((start_region, starts)) = rng.pick(endpoints) else {
             break;
         };
@@ -146,16 +131,13 @@ fn plan_route(
             }
         }
     }
-    best.map(|(_, w, f, y)| (w, f, y)).ok_or_else(|| {
-        "no start and goal in different rooms are connected at a suitable distance".to_string()
-    })
+    best.map(|(_, w, f, y)| (w, f, y))
+        .ok_or_else(|| "no start and goal in different rooms are connected at a suitable distance".to_string())
 }
 
 fn viewpoint_ids(seed: u64, scene_index: usize, k: usize, n: usize) -> Vec<String> {
     let mut rng = KeyedRng::new(seed, scene_index as u64, k as u64, Purpose::Viewpoints);
-    (0..n)
-        .map(|_| format!("{:016x}{:016x}", rng.next_u64(), rng.next_u64()))
-        .collect()
+    (0..n).map(|_| format!("{:016x}{:016x}", rng.next_u64(), rng.next_u64())).collect()
 }
 
 fn plan_episode(
@@ -170,45 +152,21 @@ fn plan_episode(
     let geodesic_m = path::polyline_length(&path);
     let n = ((geodesic_m / REFERENCE_SPACING_M).round() as usize + 1).max(2);
     let reference = path::resample(&path, n);
-    let ref_s: Vec<f64> = (0..n)
-        .map(|i| geodesic_m * i as f64 / (n - 1) as f64)
-        .collect();
+    let ref_s: Vec<f64> = (0..n).map(|i| geodesic_m * i as f64 / (n - 1) as f64).collect();
     let ref_regions: Vec<String> = reference
         .iter()
-        .map(|p| {
-            ctx.scene
-                .region(ctx.scene.region_at(p[0], p[1]))
-                .map(|r| r.category.clone())
-                .unwrap_or_default()
-        })
+        .map(|p| ctx.scene.region(ctx.scene.region_at(p[0], p[1])).map(|r| r.category.clone()).unwrap_or_default())
         .collect();
-    let facts = PathFacts {
-        path: &path,
-        ref_s: &ref_s,
-        ref_regions: &ref_regions,
-        furniture: &ctx.furniture,
-    };
+    let facts = PathFacts { path: &path, ref_s: &ref_s, ref_regions: &ref_regions, furniture: &ctx.furniture };
     let mut rng = KeyedRng::new(seed, scene_index as u64, k as u64, Purpose::Language);
     let (instructions, own) = language::annotate(&facts, &mut rng);
     let viewpoints = viewpoint_ids(seed, scene_index, k, n);
-    Ok(Planned {
-        scene: scene_index,
-        path,
-        geodesic_m,
-        start_yaw_rad,
-        follow,
-        reference,
-        instructions,
-        own,
-        viewpoints,
-    })
+    Ok(Planned { scene: scene_index, path, geodesic_m, start_yaw_rad, follow, reference, instructions, own, viewpoints })
 }
 
 /// How many episodes each scene gets: an even split, the first scenes taking the remainder.
 fn episodes_per_scene(total: usize, scenes: usize) -> Vec<usize> {
-    (0..scenes)
-        .map(|s| total / scenes + usize::from(s < total % scenes))
-        .collect()
+    (0..scenes).map(|s| total / scenes + usize::from(s < total % scenes)).collect()
 }
 
 pub(crate) fn write(out_dir: &Path, opts: &SynthOptions) -> Result<SynthReport, SynthError> {
@@ -220,34 +178,17 @@ pub(crate) fn write(out_dir: &Path, opts: &SynthOptions) -> Result<SynthReport, 
         .into_par_iter()
         .map(|s| {
             let name = synth_scene_name(s);
-            let scene = floorplan::generate(
-                &name,
-                opts.seed,
-                s as u64,
-                meta.agent.radius_m,
-                meta.agent.height_m,
-            )
-            .map_err(|_| SynthError::TooManyObjects {
-                scene: name.clone(),
-            })?;
+            let scene = floorplan::generate(&name, opts.seed, s as u64, meta.agent.radius_m, meta.agent.height_m, opts.room_scale)
+                .map_err(|_| SynthError::TooManyObjects { scene: name.clone() })?;
             Ok(PreparedScene::new(scene, &meta))
         })
         .collect::<Result<_, SynthError>>()?;
     let endpoints: Vec<Vec<(u16, Vec<usize>)>> = ctxs.par_iter().map(endpoint_cells).collect();
-    let motion = Motion {
-        step_m: meta.actions.forward_step_m,
-        turn_rad: meta.actions.turn_deg.to_radians(),
-        max_actions: 4 * MAX_FRAMES,
-    };
-    let jobs: Vec<(usize, usize)> = episodes_per_scene(opts.episodes, opts.scenes)
-        .into_iter()
-        .enumerate()
-        .flat_map(|(s, n)| (0..n).map(move |k| (s, k)))
-        .collect();
-    let results: Vec<Result<Planned, String>> = jobs
-        .par_iter()
-        .map(|&(s, k)| plan_episode(&ctxs[s], &endpoints[s], opts.seed, s, k, &motion))
-        .collect();
+    let motion = Motion { step_m: meta.actions.forward_step_m, turn_rad: meta.actions.turn_deg.to_radians(), max_actions: 4 * MAX_FRAMES };
+    let jobs: Vec<(usize, usize)> =
+        episodes_per_scene(opts.episodes, opts.scenes).into_iter().enumerate().flat_map(|(s, n)| (0..n).map(move |k| (s, k))).collect();
+    let results: Vec<Result<Planned, String>> =
+        jobs.par_iter().map(|&(s, k)| plan_episode(&ctxs[s], &endpoints[s], opts.seed, s, k, &motion)).collect();
     // A planning failure (no suitable start and goal) costs that episode only; it is reported.
     let mut planned = Vec::with_capacity(results.len());
     let mut unserved = Vec::new();
@@ -269,23 +210,10 @@ pub(crate) fn write(out_dir: &Path, opts: &SynthOptions) -> Result<SynthReport, 
         .map(|(n, p)| {
             let scene = &ctxs[p.scene].scene;
             let poses: Vec<Pose> = follower::poses_at(&p.follow, scene.floor_y);
-            output::write_replay(
-                &layout,
-                &opts.split,
-                &n.to_string(),
-                scene,
-                &poses,
-                &p.follow.actions,
-                &cam,
-            )
+            output::write_replay(&layout, &opts.split, &n.to_string(), scene, &poses, &p.follow.actions, &cam)
         })
         .collect::<Result<_, _>>()?;
-    let report = SynthReport {
-        episodes_written: planned.len(),
-        frames_written: frames.iter().sum(),
-        scenes_written: ctxs.len(),
-        unserved,
-    };
+    let report = SynthReport { episodes_written: planned.len(), frames_written: frames.iter().sum(), scenes_written: ctxs.len(), unserved };
     let generator = json!({
         "mode": "procedural",
         "seed": opts.seed,

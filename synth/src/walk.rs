@@ -11,10 +11,7 @@ use crate::grid::Grid;
 
 /// The blocking mask of a grid for an agent of `agent_height_m`.
 pub(crate) fn blocking_mask(grid: &Grid, agent_height_m: f64) -> Vec<bool> {
-    grid.cells
-        .iter()
-        .map(|c| c.blocks(agent_height_m))
-        .collect()
+    grid.cells.iter().map(|c| c.blocks(agent_height_m)).collect()
 }
 
 /// Offsets (di, dj) of the cells whose centre lies within `radius_cells` of the square of cell
@@ -46,11 +43,7 @@ pub(crate) fn walkable_mask(grid: &Grid, radius_m: f64, agent_height_m: f64) -> 
         for i in 0..grid.nx {
             let k = grid.idx(i, j);
             // Only blocking cells on a boundary can be the nearest blocking cell of a free one.
-            if !blocking[k]
-                || grid
-                    .neighbours8(i, j)
-                    .all(|(a, b)| blocking[grid.idx(a, b)])
-            {
+            if !blocking[k] || grid.neighbours8(i, j).all(|(a, b)| blocking[grid.idx(a, b)]) {
                 continue;
             }
             for &(di, dj) in &offsets {
@@ -77,16 +70,7 @@ pub(crate) fn walkable_mask(grid: &Grid, radius_m: f64, agent_height_m: f64) -> 
 pub(crate) fn clearance_m(grid: &Grid, agent_height_m: f64) -> Vec<f32> {
     let blocking = blocking_mask(grid, agent_height_m);
     let d2 = squared_edt(&blocking, grid.nx, grid.nz);
-    d2.iter()
-        .zip(&blocking)
-        .map(|(&d, &b)| {
-            if b {
-                0.0
-            } else {
-                ((d.sqrt() - 0.5).max(0.0) * grid.cell_m) as f32
-            }
-        })
-        .collect()
+    d2.iter().zip(&blocking).map(|(&d, &b)| if b { 0.0 } else { ((d.sqrt() - 0.5).max(0.0) * grid.cell_m) as f32 }).collect()
 }
 
 /// Exact squared Euclidean distance transform (in cells²) to the nearest `true` cell, by the
@@ -96,12 +80,7 @@ fn squared_edt(mask: &[bool], nx: usize, nz: usize) -> Vec<f64> {
     const FAR: f64 = 1e12;
     let mut d: Vec<f64> = mask.iter().map(|&m| if m { 0.0 } else { FAR }).collect();
     let n = nx.max(nz);
-    let (mut f, mut out, mut v, mut z) = (
-        vec![0.0; n],
-        vec![0.0; n],
-        vec![0usize; n],
-        vec![0.0; n + 1],
-    );
+    let (mut f, mut out, mut v, mut z) = (vec![0.0; n], vec![0.0; n], vec![0usize; n], vec![0.0; n + 1]);
     for i in 0..nx {
         for j in 0..nz {
             f[j] = d[j * nx + i];
@@ -125,9 +104,7 @@ fn edt_1d(f: &[f64], out: &mut [f64], v: &mut [usize], z: &mut [f64]) {
         return;
     }
     // Intersection abscissa of the parabolas rooted at q and p.
-    let meet = |q: usize, p: usize| {
-        ((f[q] + (q * q) as f64) - (f[p] + (p * p) as f64)) / (2.0 * (q as f64 - p as f64))
-    };
+    let meet = |q: usize, p: usize| ((f[q] + (q * q) as f64) - (f[p] + (p * p) as f64)) / (2.0 * (q as f64 - p as f64));
     let mut k = 0usize;
     v[0] = 0;
     z[0] = f64::NEG_INFINITY;
@@ -158,18 +135,12 @@ fn edt_1d(f: &[f64], out: &mut [f64], v: &mut [usize], z: &mut [f64]) {
 /// Whether every point of the segment a-b (world XZ) lies in a cell for which `ok` holds,
 /// sampled finely enough (a quarter cell) that no cell the segment crosses is skipped by more
 /// than a corner.
-pub(crate) fn segment_clear(
-    grid: &Grid,
-    a: [f64; 2],
-    b: [f64; 2],
-    ok: impl Fn(usize) -> bool,
-) -> bool {
+pub(crate) fn segment_clear(grid: &Grid, a: [f64; 2], b: [f64; 2], ok: impl Fn(usize) -> bool) -> bool {
     let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
     let steps = ((len / (0.25 * grid.cell_m)).ceil() as usize).max(1);
     (0..=steps).all(|s| {
         let t = s as f64 / steps as f64;
-        grid.idx_at(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))
-            .is_some_and(&ok)
+        grid.idx_at(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])).is_some_and(&ok)
     })
 }
 
@@ -179,8 +150,7 @@ pub(crate) fn navmesh(grid: &Grid, walkable: &[bool], floor_y: f64) -> NavMesh {
     let mut used = vec![false; walkable.len()];
     let mut positions: Vec<[f32; 3]> = Vec::new();
     let mut indices: Vec<[u32; 3]> = Vec::new();
-    let free =
-        |used: &[bool], i: usize, j: usize| walkable[j * grid.nx + i] && !used[j * grid.nx + i];
+    let free = |used: &[bool], i: usize, j: usize| walkable[j * grid.nx + i] && !used[j * grid.nx + i];
     for j in 0..grid.nz {
         for i in 0..grid.nx {
             if !free(&used, i, j) {
@@ -224,12 +194,7 @@ mod tests {
         for j in 0..30 {
             for i in 0..40 {
                 let wall = i < 2 || j < 2 || i >= 38 || j >= 28;
-                g.cells[j * 40 + i] = Cell {
-                    region: 1,
-                    solid: u16::from(wall),
-                    bottom_m: 0.0,
-                    top_m: 2.6,
-                };
+                g.cells[j * 40 + i] = Cell { region: 1, solid: u16::from(wall), bottom_m: 0.0, top_m: 2.6 };
             }
         }
         g
@@ -243,11 +208,7 @@ mod tests {
         assert!(!w[g.idx(5, 15)] && w[g.idx(6, 15)]);
         assert!(!w[g.idx(34, 15)] && w[g.idx(33, 15)]);
         let c = clearance_m(&g, 1.5);
-        assert!(
-            (c[g.idx(6, 15)] - 0.225).abs() < 1e-6,
-            "{}",
-            c[g.idx(6, 15)]
-        );
+        assert!((c[g.idx(6, 15)] - 0.225).abs() < 1e-6, "{}", c[g.idx(6, 15)]);
         assert_eq!(c[g.idx(0, 0)], 0.0);
     }
 

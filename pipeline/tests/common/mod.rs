@@ -32,7 +32,15 @@ pub fn config(toml: &str) -> ResolvedConfig {
 }
 
 pub fn run_build(bundle: &Path, out: &Path, config: &ResolvedConfig, threads: usize) -> BuildReport {
-    build(BuildOptions { bundle: bundle.to_path_buf(), out: out.to_path_buf(), config: config.clone(), threads, part: None, progress: false }).unwrap()
+    build(BuildOptions {
+        bundle: bundle.to_path_buf(),
+        out: out.to_path_buf(),
+        config: config.clone(),
+        threads,
+        part: None,
+        progress: false,
+    })
+    .unwrap()
 }
 
 /// Every file of a dataset directory except the private `.cofls/` and `parts/`, by relative path.
@@ -73,7 +81,8 @@ pub fn assert_same_dataset(a: &Path, b: &Path) {
 pub fn read_table<T: Table>(out: &Path, table: &str, ctx: &TableContext) -> Vec<T> {
     let layout = OutputLayout::new(out);
     let m = read_manifest(&layout).unwrap();
-    let mut files: Vec<String> = m.files().iter().filter(|f| f.file.starts_with(&format!("data/{table}/"))).map(|f| f.file.clone()).collect();
+    let mut files: Vec<String> =
+        m.files().iter().filter(|f| f.file.starts_with(&format!("data/{table}/"))).map(|f| f.file.clone()).collect();
     files.sort();
     files
         .iter()

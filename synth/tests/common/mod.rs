@@ -73,11 +73,7 @@ pub fn read_back(dir: &Path, split: &str) -> ReadBack {
     assert_eq!(layout.splits().unwrap(), vec![split.to_string()]);
     let file = read_episode_file(&layout.episodes(split)).unwrap();
     assert!(file.bad_entries.is_empty(), "{:?}", file.bad_entries);
-    let gt: BTreeMap<String, GtEntry> = read_gt_file(&layout.gt(split))
-        .unwrap()
-        .into_iter()
-        .map(|(k, v)| (k, v.unwrap()))
-        .collect();
+    let gt: BTreeMap<String, GtEntry> = read_gt_file(&layout.gt(split)).unwrap().into_iter().map(|(k, v)| (k, v.unwrap())).collect();
     let mut navmeshes = BTreeMap::new();
     let mut semantics = BTreeMap::new();
     let mut replayed = Vec::new();
@@ -87,31 +83,13 @@ pub fn read_back(dir: &Path, split: &str) -> ReadBack {
             continue;
         }
         if !navmeshes.contains_key(&scene) {
-            navmeshes.insert(
-                scene.clone(),
-                read_navmesh(&layout.navmesh(&scene)).unwrap(),
-            );
-            semantics.insert(
-                scene.clone(),
-                read_semantics(&layout.semantic(&scene)).unwrap(),
-            );
+            navmeshes.insert(scene.clone(), read_navmesh(&layout.navmesh(&scene)).unwrap());
+            semantics.insert(scene.clone(), read_semantics(&layout.semantic(&scene)).unwrap());
         }
         let rows = read_replay(&layout.replay(split, &ep.episode_id)).unwrap();
-        replayed.push(Replayed {
-            episode: ep.clone(),
-            gt: gt[&ep.episode_id].clone(),
-            rows,
-            scene,
-        });
+        replayed.push(Replayed { episode: ep.clone(), gt: gt[&ep.episode_id].clone(), rows, scene });
     }
-    ReadBack {
-        meta,
-        episodes: file.episodes,
-        gt,
-        navmeshes,
-        semantics,
-        replayed,
-    }
+    ReadBack { meta, episodes: file.episodes, gt, navmeshes, semantics, replayed }
 }
 
 /// The checks every replay must pass: frame count, actions, poses replayed from the start pose
@@ -120,22 +98,10 @@ pub fn read_back(dir: &Path, split: &str) -> ReadBack {
 /// Returns the largest distance between a forward step's pose and its GT location.
 pub fn check_replay(r: &Replayed, meta: &BundleMeta, mesh: &NavMesh) -> f64 {
     let actions = &r.gt.actions;
-    assert_eq!(
-        r.rows.len(),
-        actions.len(),
-        "episode {}: one frame per action",
-        r.episode.episode_id
-    );
+    assert_eq!(r.rows.len(), actions.len(), "episode {}: one frame per action", r.episode.episode_id);
     assert_eq!(*actions.last().unwrap(), 0);
-    assert_eq!(
-        actions.iter().filter(|&&a| a == 0).count(),
-        1,
-        "exactly one STOP"
-    );
-    assert_eq!(
-        r.gt.locations.len(),
-        actions.iter().filter(|&&a| a == 1).count() + 1
-    );
+    assert_eq!(actions.iter().filter(|&&a| a == 0).count(), 1, "exactly one STOP");
+    assert_eq!(r.gt.locations.len(), actions.iter().filter(|&&a| a == 1).count() + 1);
     assert_eq!(r.gt.forward_steps, Some(r.gt.locations.len() as i64 - 1));
     assert!(dist3(r.gt.locations[0], r.episode.start_position) < 1e-9);
     let turn = meta.actions.turn_deg.to_radians();
@@ -149,23 +115,11 @@ pub fn check_replay(r: &Replayed, meta: &BundleMeta, mesh: &NavMesh) -> f64 {
         assert_eq!(i64::from(row.action), actions[t]);
         let p = row.position.map(f64::from);
         let q = row.rotation.map(f64::from);
-        assert!(
-            dist3(p, pos) < 1e-3,
-            "episode {} frame {t}: pose {p:?} vs replayed {pos:?}",
-            r.episode.episode_id
-        );
+        assert!(dist3(p, pos) < 1e-3, "episode {} frame {t}: pose {p:?} vs replayed {pos:?}", r.episode.episode_id);
         assert!((q.iter().map(|c| c * c).sum::<f64>() - 1.0).abs() < 1e-5);
         assert!(q[0].abs() < 1e-6 && q[2].abs() < 1e-6);
-        assert!(
-            wrap(yaw_of(q) - yaw).abs() < 1e-4,
-            "episode {} frame {t}: yaw",
-            r.episode.episode_id
-        );
-        assert!(
-            on_navmesh(mesh, p[0], p[1], p[2]),
-            "episode {} frame {t}: pose {p:?} is off the navmesh",
-            r.episode.episode_id
-        );
+        assert!(wrap(yaw_of(q) - yaw).abs() < 1e-4, "episode {} frame {t}: yaw", r.episode.episode_id);
+        assert!(on_navmesh(mesh, p[0], p[1], p[2]), "episode {} frame {t}: pose {p:?} is off the navmesh", r.episode.episode_id);
         assert!(decode_rgb8(&row.rgb, w, h).is_ok());
         assert!(decode_gray16(&row.depth, meta.sensor.depth[0], meta.sensor.depth[1]).is_ok());
         assert!(decode_gray16(&row.semantic, meta.sensor.depth[0], meta.sensor.depth[1]).is_ok());
@@ -188,9 +142,5 @@ pub fn check_replay(r: &Replayed, meta: &BundleMeta, mesh: &NavMesh) -> f64 {
 
 /// Region ids whose AABB footprint contains (x, z).
 pub fn regions_at(sem: &SceneSemantics, x: f64, z: f64) -> Vec<u32> {
-    sem.regions
-        .iter()
-        .filter(|r| r.aabb.contains_xz(x, z))
-        .map(|r| r.id)
-        .collect()
+    sem.regions.iter().filter(|r| r.aabb.contains_xz(x, z)).map(|r| r.id).collect()
 }

@@ -1,0 +1,280 @@
+//! `cofls bench`: throughput of stages 3-6 (frame-slots per second, per stage, 1 thread and all
+//! threads, at several raster resolutions), of whole builds (frames per second), and peak
+//! resident memory, on a synthetic bundle of a requested size.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use cofls_schemas::{BevRow, GeodesicRow};
+use cofls_stages::bev::{bev_frame, BevScratch};
+use cofls_stages::field::{field_row, FieldScratch};
+use cofls_stages::geodesic::{geodesic_frame, GeodesicScratch};
+use cofls_stages::targets::target_row;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::build::prepare;
+use crate::config::{Config, ResolvedConfig};
+use crate::error::PipelineError;
+use crate::registry::stage_def;
+use crate::store::OutputLayout;
+use crate::work::{rows, ShardWork};
+
+pub struct BenchOptions {
+    /// Where the bundle and the bench builds live (reused between runs).
+    pub work: PathBuf,
+    /// Approximate number of frames of the synthetic bundle.
+    pub frames: usize,
+    pub threads: Vec<usize>,
+    pub resolutions_m: Vec<f64>,
+    /// Scale of the synthetic rooms (larger rooms: more effective free space per frame).
+    pub room_scale: f64,
+    /// The `cofls` executable, for whole-build runs in child processes.
+    pub exe: PathBuf,
+    pub whole_builds: bool,
+}
+
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct StageTimes {
+    pub bev_s: f64,
+    pub geodesic_s: f64,
+    pub field_s: f64,
+    pub targets_s: f64,
+}
+
+impl StageTimes {
+    fn total_s(&self) -> f64 {
+        self.bev_s + self.geodesic_s + self.field_s + self.targets_s
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct KernelRun {
+    pub res_m: f64,
+    pub threads: usize,
+    pub frames: usize,
+    pub frame_slots: usize,
+    pub mean_eff_fraction: f64,
+    pub times: StageTimes,
+    pub frame_slots_per_s: f64,
+    pub frame_slots_per_s_per_thread: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct BuildRun {
+    pub res_m: f64,
+    pub threads: usize,
+    pub frames: u64,
+    pub wall_s: f64,
+    pub frames_per_s: f64,
+    pub peak_rss_mib: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    pub bundle: String,
+    pub kernels: Vec<KernelRun>,
+    pub builds: Vec<BuildRun>,
+}
+
+impl BenchReport {
+    pub fn lines(&self) -> Vec<String> {
+        let mut out = vec![format!("bundle {}", self.bundle)];
+        out.push("stages 3-6 (in memory, after ingest and expand):".into());
+        out.push(format!(
+            "{:>6} {:>3} {:>7} {:>8} {:>5} | {:>8} {:>8} {:>8} {:>8} | {:>10} {:>12}",
+            "res", "thr", "frames", "slots", "eff", "bev s", "geo s", "field s", "targ s", "slots/s", "slots/s/thr"
+        ));
+        for k in &self.kernels {
+            out.push(format!(
+                "{:>6} {:>3} {:>7} {:>8} {:>5.2} | {:>8.3} {:>8.3} {:>8.3} {:>8.3} | {:>10.0} {:>12.0}",
+                k.res_m,
+                k.threads,
+                k.frames,
+                k.frame_slots,
+                k.mean_eff_fraction,
+                k.times.bev_s,
+                k.times.geodesic_s,
+                k.times.field_s,
+                k.times.targets_s,
+                k.frame_slots_per_s,
+                k.frame_slots_per_s_per_thread
+            ));
+        }
+        out.push("whole builds (all stages, PNG decode, Parquet writing; fresh output directory):".into());
+        out.push(format!("{:>6} {:>3} {:>7} {:>8} {:>9} {:>10}", "res", "thr", "frames", "wall s", "frames/s", "peak MiB"));
+        for b in &self.builds {
+            out.push(format!(
+                "{:>6} {:>3} {:>7} {:>8.2} {:>9.0} {:>10.0}",
+                b.res_m, b.threads, b.frames, b.wall_s, b.frames_per_s, b.peak_rss_mib
+            ));
+        }
+        out
+    }
+}
+
+/// Synthesises (or reuses) a bundle of about `frames` frames.
+pub fn bench_bundle(work: &Path, frames: usize, room_scale: f64) -> Result<PathBuf, PipelineError> {
+    let episodes = frames.div_ceil(55).max(1);
+    let dir = work.join(format!("bundle-{episodes}ep-scale{room_scale}"));
+    if dir.join("bundle.json").is_file() {
+        return Ok(dir);
+    }
+    let opts = cofls_synth::SynthOptions { scenes: episodes.div_ceil(6).max(2), episodes, seed: 7, room_scale, ..Default::default() };
+    cofls_synth::write_synthetic_bundle(&dir, &opts).map_err(|e| PipelineError::Build(format!("bench bundle: {e}")))?;
+    Ok(dir)
+}
+
+fn res_config(res_m: f64) -> Result<ResolvedConfig, PipelineError> {
+    let mut c = Config::default();
+    c.bev.res_m = res_m;
+    c.resolve().map_err(PipelineError::Build)
+}
+
+pub fn bench(opts: &BenchOptions) -> Result<BenchReport, PipelineError> {
+    std::fs::create_dir_all(&opts.work).map_err(|e| PipelineError::io_err(e, "cannot create", &opts.work))?;
+    let bundle = bench_bundle(&opts.work, opts.frames, opts.room_scale)?;
+    let mut report = BenchReport { bundle: bundle.display().to_string(), kernels: Vec::new(), builds: Vec::new() };
+    for &res in &opts.resolutions_m {
+        for &t in &opts.threads {
+            report.kernels.push(kernel_run(&bundle, &opts.work, res, t)?);
+        }
+    }
+    for &res in opts.resolutions_m.iter().filter(|_| opts.whole_builds) {
+        for &t in &opts.threads {
+            report.builds.push(build_run(opts, &bundle, res, t)?);
+        }
+    }
+    Ok(report)
+}
+
+fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
+    let start = Instant::now();
+    let v = f();
+    *acc += start.elapsed().as_secs_f64();
+    v
+}
+
+/// Stages 3-6 shard by shard in memory, each stage timed over whole shards in a pool of
+/// `threads` workers.
+fn kernel_run(bundle: &Path, work: &Path, res_m: f64, threads: usize) -> Result<KernelRun, PipelineError> {
+    let out = OutputLayout::new(work.join("kernel-scratch"));
+    let (run, shards) = prepare(bundle, &out, res_config(res_m)?, "stat-cache.json")?;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| PipelineError::Build(e.to_string()))?;
+    let (ingest, expand) = (stage_def("ingest"), stage_def("expand"));
+    let (Some(ingest), Some(expand)) = (ingest, expand) else { return Err(PipelineError::Build("registry lacks ingest/expand".into())) };
+    let cfg = run.config.get();
+    let g = &run.tables.geometry;
+    let mut times = StageTimes::default();
+    let (mut frames, mut slots_total, mut eff_sum) = (0usize, 0usize, 0f64);
+    for shard in &shards {
+        let mut w = ShardWork::new(&run, shard);
+        pool.install(|| -> Result<(), PipelineError> {
+            (ingest.run)(&mut w)?;
+            (expand.run)(&mut w)?;
+            Ok(())
+        })?;
+        let (fr, obs, slots) = (rows(&w.data.frames), rows(&w.data.obs), rows(&w.data.slots));
+        let bevs: Vec<BevRow> = timed(&mut times.bev_s, || {
+            pool.install(|| {
+                fr.par_iter()
+                    .zip(obs)
+                    .map_init(BevScratch::default, |s, (f, o)| {
+                        let scene = run.scenes.get(&run.index.layout, &f.scene).ok()?;
+                        bev_frame(f, &o.depth_mm, &scene.nav, &run.bev, s).ok()
+                    })
+                    .flatten()
+                    .collect()
+            })
+        });
+        let groups = slot_groups(slots);
+        let geo: Vec<GeodesicRow> = timed(&mut times.geodesic_s, || {
+            pool.install(|| {
+                bevs.par_iter()
+                    .map_init(GeodesicScratch::default, |s, b| {
+                        let cands = groups.get(&(b.episode_id.as_str(), b.frame_idx)).map_or(&[][..], |r| &slots[r.clone()]);
+                        geodesic_frame(b, cands, "", cfg.expand.k_slots, g, &cfg.geodesic, s).rows
+                    })
+                    .flatten()
+                    .collect()
+            })
+        });
+        let n_fields = timed(&mut times.field_s, || {
+            pool.install(|| geo.par_iter().map_init(FieldScratch::default, |s, x| field_row(x, g, &cfg.field, s)).count())
+        });
+        let n_targets =
+            timed(&mut times.targets_s, || pool.install(|| geo.par_iter().map(|x| target_row(x, "", 1, g, &cfg.targets)).count()));
+        debug_assert_eq!(n_fields, n_targets);
+        frames += bevs.len();
+        slots_total += geo.len();
+        eff_sum += bevs.iter().map(|b| f64::from(b.n_eff) / g.cells() as f64).sum::<f64>();
+    }
+    let per_s = slots_total as f64 / times.total_s().max(1e-9);
+    Ok(KernelRun {
+        res_m,
+        threads,
+        frames,
+        frame_slots: slots_total,
+        mean_eff_fraction: eff_sum / frames.max(1) as f64,
+        frame_slots_per_s: per_s,
+        frame_slots_per_s_per_thread: per_s / threads as f64,
+        times,
+    })
+}
+
+fn slot_groups(slots: &[cofls_schemas::SlotRow]) -> std::collections::HashMap<(&str, u32), std::ops::Range<usize>> {
+    let mut out = std::collections::HashMap::new();
+    let mut start = 0;
+    for i in 1..=slots.len() {
+        if i == slots.len() || (slots[i].episode_id != slots[start].episode_id || slots[i].frame_idx != slots[start].frame_idx) {
+            out.insert((slots[start].episode_id.as_str(), slots[start].frame_idx), start..i);
+            start = i;
+        }
+    }
+    out
+}
+
+/// A whole `cofls build` in a child process, into a fresh output directory.
+fn build_run(opts: &BenchOptions, bundle: &Path, res_m: f64, threads: usize) -> Result<BuildRun, PipelineError> {
+    let out = opts.work.join(format!("build-res{res_m}-t{threads}"));
+    let _ = std::fs::remove_dir_all(&out);
+    std::fs::create_dir_all(&out).map_err(|e| PipelineError::io_err(e, "cannot create", &out))?;
+    let cfg_path = out.with_extension("toml");
+    std::fs::write(&cfg_path, res_config(res_m)?.to_toml()).map_err(|e| PipelineError::io_err(e, "cannot write", &cfg_path))?;
+    let start = Instant::now();
+    let status = std::process::Command::new(&opts.exe)
+        .args(["-q", "build", "--threads", &threads.to_string()])
+        .arg("--bundle")
+        .arg(bundle)
+        .arg("--out")
+        .arg(&out)
+        .arg("--config")
+        .arg(&cfg_path)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .map_err(|e| PipelineError::io_err(e, "cannot run", &opts.exe))?;
+    let wall: Duration = start.elapsed();
+    if !status.success() {
+        return Err(PipelineError::Build(format!("bench build into {} failed ({status})", out.display())));
+    }
+    let record = OutputLayout::new(&out).build_record();
+    let report: serde_json::Value = std::fs::read(&record).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
+    let frames = report["counts"]["frames"].as_u64().unwrap_or(0);
+    let peak = report["peak_rss_bytes"].as_u64().unwrap_or(0) as f64 / (1024.0 * 1024.0);
+    Ok(BuildRun {
+        res_m,
+        threads,
+        frames,
+        wall_s: wall.as_secs_f64(),
+        frames_per_s: frames as f64 / wall.as_secs_f64(),
+        peak_rss_mib: peak,
+    })
+}
+
+/// Peak resident set size of this process (Linux `VmHWM`), if known.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
