@@ -81,6 +81,9 @@ fn encode(w: u32, h: u32, color: png::ColorType, depth: png::BitDepth, data: &[u
         enc.set_color(color);
         enc.set_depth(depth);
         enc.set_compression(png::Compression::Fast);
+        // The Up filter keeps decoding cheap (no Paeth prediction) at a small cost in size; the
+        // dataset decodes every observation at least once.
+        enc.set_filter(png::Filter::Up);
         // Encoding into a Vec cannot fail for well-formed sizes; sizes are checked by callers.
         if let Ok(mut writer) = enc.write_header() {
             let _ = writer.write_image_data(data);

@@ -187,6 +187,9 @@ fn rasterize_free(pose: &Pose, nav: &NavIndex, ctx: &BevContext, s: &mut BevScra
             let e = pose.ego_from_world(v);
             [e[0] * inv_res, e[1] * inv_res + g.k as f64]
         });
+        if outside_raster(&cells, g) {
+            continue;
+        }
         let free = &mut s.free;
         rasterize_triangle(cells, g.rows, g.cols, |r, c, bary| {
             let h = bary[0] * heights[0] + bary[1] * heights[1] + bary[2] * heights[2];
@@ -195,6 +198,16 @@ fn rasterize_free(pose: &Pose, nav: &NavIndex, ctx: &BevContext, s: &mut BevScra
             }
         });
     }
+}
+
+/// Whether a triangle in cell coordinates misses the raster entirely (the world query box is
+/// axis-aligned in the world, so it holds triangles beside the rotated raster).
+fn outside_raster(cells: &[[f64; 2]; 3], g: &RasterGeometry) -> bool {
+    let (rmin, rmax) =
+        (cells.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min), cells.iter().map(|p| p[0]).fold(f64::NEG_INFINITY, f64::max));
+    let (cmin, cmax) =
+        (cells.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min), cells.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max));
+    rmax < -0.5 || rmin > g.rows as f64 - 0.5 || cmax < -0.5 || cmin > g.cols as f64 - 0.5
 }
 
 /// World XZ bounding box of the raster rectangle (plus a cell of margin).

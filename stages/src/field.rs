@@ -17,7 +17,7 @@
 use cofls_kernels::dijkstra::{PRED_NONE, STEPS};
 use cofls_kernels::edt::Edt;
 use cofls_schemas::{FieldRow, FieldValues, GeodesicRow, RasterGeometry};
-use half::f16;
+use half::{f16, slice::HalfFloatSliceExt};
 use serde::{Deserialize, Serialize};
 
 pub const NAME: &str = "field";
@@ -56,44 +56,72 @@ impl FieldConfig {
     }
 }
 
-/// Reusable buffers of one worker; the nearest-reachable map is cached per reachable set, which
-/// all slots of a frame share.
+/// Reusable buffers of one worker. The escape directions depend only on the reachable set,
+/// which all slots of a frame share, so they are cached per reachable set.
 #[derive(Default)]
 pub struct FieldScratch {
     reach: Vec<bool>,
     cached_reach: Vec<bool>,
+    /// Unit vectors (v_fwd, v_lft) toward the nearest reachable cell; zero on reachable cells.
+    escape: Vec<f32>,
     nearest: Vec<u32>,
     dist: Vec<f32>,
     edt: Edt,
 }
 
+impl FieldScratch {
+    fn update_escape(&mut self, g: &RasterGeometry) {
+        if self.cached_reach == self.reach {
+            return;
+        }
+        let n = g.cells();
+        self.nearest.resize(n, u32::MAX);
+        self.dist.resize(n, 0.0);
+        self.edt.run(&self.reach, g.rows, g.cols, &mut self.dist, Some(&mut self.nearest));
+        self.escape.clear();
+        self.escape.resize(2 * n, 0.0);
+        for i in 0..n {
+            if !self.reach[i] {
+                let u = escape_direction(self.nearest[i], g, i / g.cols, i % g.cols);
+                self.escape[2 * i] = u[0];
+                self.escape[2 * i + 1] = u[1];
+            }
+        }
+        self.cached_reach.clone_from(&self.reach);
+    }
+}
+
 /// The velocity field of one slot, in f32 (components interleaved (v_fwd, v_lft)).
 pub fn velocity_field(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) -> Vec<f32> {
-    let n = g.cells();
     s.reach.clear();
     s.reach.extend(geo.d_w.iter().map(|d| d.is_finite()));
-    if s.cached_reach != s.reach {
-        s.nearest.resize(n, u32::MAX);
-        s.dist.resize(n, 0.0);
-        s.edt.run(&s.reach, g.rows, g.cols, &mut s.dist, Some(&mut s.nearest));
-        s.cached_reach.clone_from(&s.reach);
-    }
-    let mut v = vec![0f32; 2 * n];
-    let inv_norm = (1.0 / cfg.v_norm) as f32;
+    s.update_escape(g);
     let esc = cfg.escape_speed as f32;
-    for r in 0..g.rows {
-        for c in 0..g.cols {
-            let i = r * g.cols + c;
-            let u = if s.reach[i] { descent_direction(geo, g, r, c, cfg.epsilon as f32) } else { escape_direction(s.nearest[i], g, r, c) };
-            let scale = if s.reach[i] { geo.d_m[i] * inv_norm } else { esc };
-            v[2 * i] = scale * u[0];
-            v[2 * i + 1] = scale * u[1];
-        }
+    let mut v: Vec<f32> = s.escape.iter().map(|e| esc * e).collect();
+    let inv_norm = (1.0 / cfg.v_norm) as f32;
+    let grad = Gradient { d_w: &geo.d_w, rows: g.rows, cols: g.cols, inv_res: (1.0 / g.res_m) as f32 };
+    for i in (0..g.cells()).filter(|&i| s.reach[i]) {
+        let u = match grad.at(i) {
+            Some((gx, gy)) => {
+                let (gx, gy) = (geo.w_g * gx, geo.w_g * gy);
+                let norm = (gx * gx + gy * gy).sqrt();
+                let eps = cfg.epsilon as f32;
+                if norm <= eps {
+                    predecessor_direction(geo.pred[i])
+                } else {
+                    [-gx / (norm + eps), -gy / (norm + eps)]
+                }
+            }
+            None => predecessor_direction(geo.pred[i]),
+        };
+        let scale = geo.d_m[i] * inv_norm;
+        v[2 * i] = scale * u[0];
+        v[2 * i + 1] = scale * u[1];
     }
     v
 }
 
-/// Unit step from (r, c) toward its predecessor, as (v_fwd, v_lft); zero at the goal.
+/// Unit step from a cell toward its predecessor, as (v_fwd, v_lft); zero at the goal.
 fn predecessor_direction(pred: u8) -> [f32; 2] {
     if pred == PRED_NONE {
         return [0.0, 0.0];
@@ -103,34 +131,36 @@ fn predecessor_direction(pred: u8) -> [f32; 2] {
     [f32::from(dr) / norm, f32::from(dc) / norm]
 }
 
-/// One component of grad D_w at (r, c) from reachable neighbours `lo` and `hi` along an axis.
-fn axis_gradient(d_w: &[f32], center: usize, lo: Option<usize>, hi: Option<usize>, res: f32) -> Option<f32> {
-    let ok = |j: Option<usize>| j.filter(|&j| d_w[j].is_finite());
-    match (ok(lo), ok(hi)) {
-        (Some(a), Some(b)) => Some((d_w[b] - d_w[a]) / (2.0 * res)),
-        (None, Some(b)) => Some((d_w[b] - d_w[center]) / res),
-        (Some(a), None) => Some((d_w[center] - d_w[a]) / res),
-        (None, None) => None,
-    }
+/// grad D_w from reachable (finite) values only.
+struct Gradient<'a> {
+    d_w: &'a [f32],
+    rows: usize,
+    cols: usize,
+    inv_res: f32,
 }
 
-/// -grad Phi / (|grad Phi| + eps) on a reachable cell, Phi = w_g D_w.
-fn descent_direction(geo: &GeodesicRow, g: &RasterGeometry, r: usize, c: usize, eps: f32) -> [f32; 2] {
-    let i = r * g.cols + c;
-    let res = g.res_m as f32;
-    let up = (r + 1 < g.rows).then(|| i + g.cols);
-    let down = (r > 0).then(|| i - g.cols);
-    let left = (c + 1 < g.cols).then(|| i + 1);
-    let right = (c > 0).then(|| i - 1);
-    let gx = axis_gradient(&geo.d_w, i, down, up, res);
-    let gy = axis_gradient(&geo.d_w, i, right, left, res);
-    let (Some(gx), Some(gy)) = (gx, gy) else { return predecessor_direction(geo.pred[i]) };
-    let (gx, gy) = (geo.w_g * gx, geo.w_g * gy);
-    let norm = (gx * gx + gy * gy).sqrt();
-    if norm <= eps {
-        return predecessor_direction(geo.pred[i]);
+impl Gradient<'_> {
+    /// One axis: central difference when both neighbours are reachable, one-sided when one is,
+    /// `None` when neither is.
+    fn axis(&self, center: usize, lo: Option<usize>, hi: Option<usize>) -> Option<f32> {
+        let d = self.d_w;
+        let lo = lo.filter(|&j| d[j].is_finite());
+        let hi = hi.filter(|&j| d[j].is_finite());
+        match (lo, hi) {
+            (Some(a), Some(b)) => Some(0.5 * (d[b] - d[a]) * self.inv_res),
+            (None, Some(b)) => Some((d[b] - d[center]) * self.inv_res),
+            (Some(a), None) => Some((d[center] - d[a]) * self.inv_res),
+            (None, None) => None,
+        }
     }
-    [-gx / (norm + eps), -gy / (norm + eps)]
+
+    /// (d/dx_fwd, d/dy_lft) at cell i (rows grow with x_fwd, columns with y_lft).
+    fn at(&self, i: usize) -> Option<(f32, f32)> {
+        let (r, c) = (i / self.cols, i % self.cols);
+        let gx = self.axis(i, (r > 0).then(|| i - self.cols), (r + 1 < self.rows).then(|| i + self.cols))?;
+        let gy = self.axis(i, (c > 0).then(|| i - 1), (c + 1 < self.cols).then(|| i + 1))?;
+        Some((gx, gy))
+    }
 }
 
 /// Unit vector from (r, c) to its nearest reachable cell; zero when nothing is reachable.
@@ -152,7 +182,11 @@ pub fn field_row(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &m
     let v = velocity_field(geo, g, cfg, s);
     let field = match cfg.dtype {
         StoredDtype::F32 => FieldValues::F32(v),
-        StoredDtype::F16 => FieldValues::F16(v.iter().map(|&x| f16::from_f32(x)).collect()),
+        StoredDtype::F16 => {
+            let mut h = vec![f16::ZERO; v.len()];
+            h.convert_from_f32_slice(&v);
+            FieldValues::F16(h)
+        }
     };
     FieldRow { episode_id: geo.episode_id.clone(), frame_idx: geo.frame_idx, slot: geo.slot, candidate: geo.candidate, field }
 }

@@ -6,7 +6,8 @@ use cofls_schemas::{Family, Side};
 /// `{o}` object, `{r}` target region, `{cur}` current region, `{side}` left/right.
 pub fn phrases(family: Family) -> &'static [&'static str] {
     match family {
-        Family::Anchor => &["{anchor}"],
+        // The anchor speaks with its human sub-instruction, never a template.
+        Family::Anchor => &[],
         Family::TowardObject => &[
             "walk toward the {o}",
             "go to the {o}",
