@@ -49,10 +49,14 @@ CONF
 
 shutdown() {
     scontrol shutdown >/dev/null 2>&1 || true
-    munged -s --socket="$B/munge/munge.socket.2" >/dev/null 2>&1 || kill "$(cat "$B/munge/munged.pid" 2>/dev/null)" 2>/dev/null || true
-    sleep 1
+    for _ in $(seq 1 20); do
+        pgrep -f "slurm(ctl)?d -f $SLURM_CONF" >/dev/null || break
+        sleep 0.25
+    done
     pkill -f "slurmctld -f $SLURM_CONF" 2>/dev/null || true
     pkill -f "slurmd -f $SLURM_CONF" 2>/dev/null || true
+    [ -f "$B/munge/munged.pid" ] && kill "$(cat "$B/munge/munged.pid")" 2>/dev/null || true
+    rm -rf "$B"
 }
 trap shutdown EXIT
 
@@ -90,4 +94,3 @@ tasks=$(ls "$B"/work/cluster/parts/part-*-of-4.json | wc -l)
 diff -r --exclude=.cofls --exclude=parts "$B/work/single" "$B/work/cluster"
 "$COFLS" verify --out "$B/work/cluster" >/dev/null
 echo "slurm: 4-way array build + merge is byte-identical to the single-machine build"
-rm -rf "$B"
