@@ -1,0 +1,558 @@
+//! Scanline rasterisation of triangles onto cell centres.
+//!
+//! Input: a triangle with vertices in continuous cell coordinates `(row, col)` (cell `(r, c)` has
+//! its centre at `(r as f64, c as f64)`) and a `rows x cols` grid. Output: one callback per covered
+//! in-grid cell with the barycentric weights of its centre.
+//!
+//! Invariants:
+//! - The covered set is exactly `{(r, c) in grid : triangle_covers_point(v, [r, c]).is_some()}`,
+//!   with bit-identical barycentric weights: the scanline computes the same f64 predicate, only
+//!   without testing cells outside each row's covered interval.
+//! - The predicate is the closed triangle (boundary included) evaluated in f64: the centre must lie
+//!   in the vertices' bounding box and on the inner side (or on) each edge line. Each edge line is
+//!   evaluated from its endpoints in a canonical order (lexicographically smaller endpoint first),
+//!   so two triangles sharing an edge compute the very same value for it and a centre on the shared
+//!   edge passes in at least one of them (no gaps; both is possible).
+//! - Epsilon policy: none inside the kernel. Versus exact geometry, a centre within f64 rounding of
+//!   an edge (about `2^-50 * coordinate magnitude` cells) may fall on either side; the tests check
+//!   agreement with an independent barycentric test outside a band of `1e-9 * (1 + max|coord|)^2 /
+//!   area` barycentric units.
+//! - Degenerate triangles visit nothing: the three f64 orientation evaluations (each edge against
+//!   its opposite vertex) must be non-zero with one sign, else the area is treated as zero.
+//!   Non-finite coordinates or magnitudes above [`MAX_COORD`] also visit nothing.
+//!
+//! Work is proportional to the covered cells plus the triangle's row span inside the grid: per
+//! row, each edge's column bound is found from its analytic crossing and then confirmed by the
+//! predicate, which is monotone along a row (every f64 operation in it is monotone).
+
+/// Vertices with a coordinate of larger magnitude visit nothing: this keeps every product of the
+/// edge functions finite (`(2 * 1e150)^2 < f64::MAX`).
+pub const MAX_COORD: f64 = 1e150;
+
+/// One edge line `E(p) = dr * (p.c - c0) - dc * (p.r - r0)` from its canonical origin.
+#[derive(Debug, Clone, Copy)]
+struct Edge {
+    r0: f64,
+    c0: f64,
+    dr: f64,
+    dc: f64,
+    /// +1 when the triangle lies where `E >= 0`, -1 when it lies where `E <= 0`.
+    inside_sign: f64,
+}
+
+impl Edge {
+    /// Canonical edge of `a -> b` and the sign relating it to the traversal direction.
+    fn canonical(a: [f64; 2], b: [f64; 2]) -> (Self, f64) {
+        let (p0, p1, traversal) = if (a[0], a[1]) <= (b[0], b[1]) { (a, b, 1.0) } else { (b, a, -1.0) };
+        let edge = Self { r0: p0[0], c0: p0[1], dr: p1[0] - p0[0], dc: p1[1] - p0[1], inside_sign: 0.0 };
+        (edge, traversal)
+    }
+
+    /// The part of `E` that depends on the row only.
+    fn row_term(&self, r: f64) -> f64 {
+        self.dc * (r - self.r0)
+    }
+
+    fn value_in_row(&self, row_term: f64, c: f64) -> f64 {
+        self.dr * (c - self.c0) - row_term
+    }
+
+    fn value(&self, r: f64, c: f64) -> f64 {
+        self.value_in_row(self.row_term(r), c)
+    }
+
+    /// Inner side or on the line; written so that `-0.0` counts as on the line.
+    fn is_inside(&self, value: f64) -> bool {
+        if self.inside_sign > 0.0 {
+            value >= 0.0
+        } else {
+            value <= 0.0
+        }
+    }
+}
+
+/// A validated, non-degenerate triangle ready for point tests.
+#[derive(Debug, Clone, Copy)]
+struct Triangle {
+    /// Edge `i` runs from vertex `i` to vertex `(i + 1) % 3`, so it is opposite vertex `(i + 2) % 3`.
+    edges: [Edge; 3],
+    min_r: f64,
+    max_r: f64,
+    min_c: f64,
+    max_c: f64,
+}
+
+impl Triangle {
+    fn new(v: [[f64; 2]; 3]) -> Option<Self> {
+        let valid = v.iter().flatten().all(|x| x.is_finite() && x.abs() <= MAX_COORD);
+        if !valid {
+            return None;
+        }
+        let mut edges = [Edge::canonical(v[0], v[1]).0; 3];
+        let mut traversal = [0.0; 3];
+        let mut orientation = [0.0; 3];
+        for i in 0..3 {
+            let (edge, t) = Edge::canonical(v[i], v[(i + 1) % 3]);
+            let opposite = v[(i + 2) % 3];
+            edges[i] = edge;
+            traversal[i] = t;
+            orientation[i] = t * edge.value(opposite[0], opposite[1]);
+        }
+        let sign = if orientation.iter().all(|&o| o > 0.0) {
+            1.0
+        } else if orientation.iter().all(|&o| o < 0.0) {
+            -1.0
+        } else {
+            return None;
+        };
+        for i in 0..3 {
+            edges[i].inside_sign = traversal[i] * sign;
+        }
+        let rs = [v[0][0], v[1][0], v[2][0]];
+        let cs = [v[0][1], v[1][1], v[2][1]];
+        Some(Self {
+            edges,
+            min_r: rs.iter().copied().fold(f64::INFINITY, f64::min),
+            max_r: rs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            min_c: cs.iter().copied().fold(f64::INFINITY, f64::min),
+            max_c: cs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        })
+    }
+
+    /// Barycentric weights from the three oriented edge values (all >= 0 for a covered point).
+    /// Normalising by their sum makes the weights non-negative and sum to 1 up to rounding; the
+    /// sum is zero only under underflow, where equal weights are returned.
+    fn barycentric(oriented: [f64; 3]) -> [f64; 3] {
+        let sum = oriented[0] + oriented[1] + oriented[2];
+        if sum > 0.0 {
+            // Weight of vertex j comes from the edge opposite it: edge (j + 1) % 3.
+            [oriented[1] / sum, oriented[2] / sum, oriented[0] / sum]
+        } else {
+            [1.0 / 3.0; 3]
+        }
+    }
+
+    /// Oriented edge values at `(r, c)` given the per-row terms, if the point is covered by the
+    /// edge tests (the caller has checked the bounding box).
+    fn oriented_values(&self, row_terms: &[f64; 3], c: f64) -> Option<[f64; 3]> {
+        let mut oriented = [0.0; 3];
+        for i in 0..3 {
+            let e = &self.edges[i];
+            let value = e.value_in_row(row_terms[i], c);
+            if !e.is_inside(value) {
+                return None;
+            }
+            oriented[i] = e.inside_sign * value;
+        }
+        Some(oriented)
+    }
+
+    fn row_terms(&self, r: f64) -> [f64; 3] {
+        [self.edges[0].row_term(r), self.edges[1].row_term(r), self.edges[2].row_term(r)]
+    }
+
+    fn covers(&self, r: f64, c: f64) -> Option<[f64; 3]> {
+        let in_box = r >= self.min_r && r <= self.max_r && c >= self.min_c && c <= self.max_c;
+        if !in_box {
+            return None;
+        }
+        self.oriented_values(&self.row_terms(r), c).map(Self::barycentric)
+    }
+
+    /// Inclusive column interval of covered centres in row `r`, intersected with `[lo, hi]`.
+    fn row_interval(&self, r: f64, row_terms: &[f64; 3], mut lo: i64, mut hi: i64) -> (i64, i64) {
+        for (e, &t) in self.edges.iter().zip(row_terms) {
+            if lo > hi {
+                break;
+            }
+            let inside_at = |c: i64| e.is_inside(e.value_in_row(t, c as f64));
+            if e.dr == 0.0 {
+                // Edge parallel to the rows: the value does not depend on the column.
+                if !inside_at(lo) {
+                    return (1, 0);
+                }
+                continue;
+            }
+            let crossing = e.c0 + e.dc * (r - e.r0) / e.dr;
+            if e.inside_sign * e.dr > 0.0 {
+                // Value increases with the column: the inside is a right half-line.
+                lo = first_true_near(lo, hi, crossing, inside_at);
+            } else {
+                hi = first_true_near(lo, hi, crossing, |c| !inside_at(c)) - 1;
+            }
+        }
+        (lo, hi)
+    }
+}
+
+/// Barycentric weights of `p = (row, col)` w.r.t. `v[0], v[1], v[2]` if the closed triangle covers
+/// `p` under this module's f64 predicate (see the module doc), else None. This is the exact
+/// per-point definition that [`rasterize_triangle`] follows.
+pub fn triangle_covers_point(v: [[f64; 2]; 3], p: [f64; 2]) -> Option<[f64; 3]> {
+    Triangle::new(v)?.covers(p[0], p[1])
+}
+
+/// Smallest `c` in `[lo, hi]` with `pred(c)`, or `hi + 1` if none, for `pred` monotone
+/// (false then true). Gallops from `guess` (clamped; NaN means `lo`), so the cost is logarithmic in
+/// the guess error, O(1) when the analytic guess is right to within a few cells.
+fn first_true_near(lo: i64, hi: i64, guess: f64, pred: impl Fn(i64) -> bool) -> i64 {
+    if lo > hi {
+        return hi + 1;
+    }
+    let start = if guess.is_nan() { lo } else { guess.floor().clamp(lo as f64, hi as f64) as i64 };
+    // Bracket: `below` is false (or lo - 1), `above` is true (or hi + 1).
+    let (mut below, mut above);
+    let mut step = 1i64;
+    if pred(start) {
+        above = start;
+        loop {
+            let probe = above - step;
+            if probe < lo {
+                below = lo - 1;
+                break;
+            }
+            if pred(probe) {
+                above = probe;
+                step *= 2;
+            } else {
+                below = probe;
+                break;
+            }
+        }
+    } else {
+        below = start;
+        loop {
+            let probe = below + step;
+            if probe > hi {
+                above = hi + 1;
+                break;
+            }
+            if pred(probe) {
+                above = probe;
+                break;
+            }
+            below = probe;
+            step *= 2;
+        }
+    }
+    while above - below > 1 {
+        let mid = below + (above - below) / 2;
+        if pred(mid) {
+            above = mid;
+        } else {
+            below = mid;
+        }
+    }
+    above
+}
+
+/// Calls `f(r, c, bary)` once for every cell (r, c) inside the grid whose centre point
+/// (r as f64, c as f64) lies inside or on the boundary of the triangle with vertices `v` given in
+/// continuous cell coordinates (row, col); bary are the barycentric weights of the centre w.r.t.
+/// `v[0]`, `v[1]`, `v[2]`. Degenerate (zero-area) triangles visit nothing. Rows are visited in
+/// increasing order, columns increasing within a row. See the module doc for the exact predicate.
+pub fn rasterize_triangle(v: [[f64; 2]; 3], rows: usize, cols: usize, mut f: impl FnMut(usize, usize, [f64; 3])) {
+    let Some(tri) = Triangle::new(v) else { return };
+    if rows == 0 || cols == 0 {
+        return;
+    }
+    let (last_row, last_col) = ((rows - 1) as f64, (cols - 1) as f64);
+    let outside = tri.max_r < 0.0 || tri.min_r > last_row || tri.max_c < 0.0 || tri.min_c > last_col;
+    if outside {
+        return;
+    }
+    // Clamped to the grid first, so the conversions cannot saturate.
+    let first_r = tri.min_r.max(0.0).ceil() as usize;
+    let last_r = tri.max_r.min(last_row).floor() as usize;
+    let box_lo = tri.min_c.max(0.0).ceil() as i64;
+    let box_hi = tri.max_c.min(last_col).floor() as i64;
+    for r in first_r..=last_r {
+        let rf = r as f64;
+        let row_terms = tri.row_terms(rf);
+        let (lo, hi) = tri.row_interval(rf, &row_terms, box_lo, box_hi);
+        for c in lo..=hi {
+            if let Some(oriented) = tri.oriented_values(&row_terms, c as f64) {
+                f(r, c as usize, Triangle::barycentric(oriented));
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_rng::SplitMix64;
+
+    type Visit = (usize, usize, [u64; 3]);
+
+    fn bits(b: [f64; 3]) -> [u64; 3] {
+        [b[0].to_bits(), b[1].to_bits(), b[2].to_bits()]
+    }
+
+    fn rasterized(v: [[f64; 2]; 3], rows: usize, cols: usize) -> Vec<Visit> {
+        let mut out = Vec::new();
+        rasterize_triangle(v, rows, cols, |r, c, b| out.push((r, c, bits(b))));
+        out
+    }
+
+    fn brute_force(v: [[f64; 2]; 3], rows: usize, cols: usize) -> Vec<Visit> {
+        let mut out = Vec::new();
+        for r in 0..rows {
+            for c in 0..cols {
+                if let Some(b) = triangle_covers_point(v, [r as f64, c as f64]) {
+                    out.push((r, c, bits(b)));
+                }
+            }
+        }
+        out
+    }
+
+    /// Textbook barycentrics from the signed area, independent of the kernel's formulas.
+    fn independent_barycentric(v: [[f64; 2]; 3], p: [f64; 2]) -> ([f64; 3], f64) {
+        let area2 = |a: [f64; 2], b: [f64; 2], c: [f64; 2]| (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+        let total = area2(v[0], v[1], v[2]);
+        let l0 = area2(p, v[1], v[2]) / total;
+        let l1 = area2(v[0], p, v[2]) / total;
+        ([l0, l1, 1.0 - l0 - l1], total.abs() / 2.0)
+    }
+
+    fn check_triangle(v: [[f64; 2]; 3], rows: usize, cols: usize) {
+        let got = rasterized(v, rows, cols);
+        let want = brute_force(v, rows, cols);
+        assert_eq!(got, want, "triangle {v:?} on {rows}x{cols}");
+        let Some(_) = Triangle::new(v) else {
+            assert!(got.is_empty());
+            return;
+        };
+        let scale = v.iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
+        let (_, area) = independent_barycentric(v, [0.0, 0.0]);
+        for &(r, c, b) in &got {
+            let b = b.map(f64::from_bits);
+            assert!(b.iter().all(|&x| x >= 0.0));
+            assert!((b[0] + b[1] + b[2] - 1.0).abs() < 1e-12, "{b:?}");
+            // Reproduces the centre (loose for slivers, where the weights are ill-conditioned).
+            if area > 1e-3 && scale < 1e6 {
+                for axis in 0..2 {
+                    let p = b[0] * v[0][axis] + b[1] * v[1][axis] + b[2] * v[2][axis];
+                    let want = if axis == 0 { r as f64 } else { c as f64 };
+                    let tol = 1e-13 * (1.0 + scale) * (1.0 + scale * scale / area);
+                    assert!((p - want).abs() <= tol, "{p} vs {want} for {v:?}");
+                }
+            }
+        }
+        // Independent geometric check outside the epsilon band.
+        if area > 1e-6 {
+            let eps = 1e-9 * (1.0 + scale) * (1.0 + scale) / area;
+            let visited: std::collections::HashSet<(usize, usize)> = got.iter().map(|&(r, c, _)| (r, c)).collect();
+            for r in 0..rows {
+                for c in 0..cols {
+                    let (l, _) = independent_barycentric(v, [r as f64, c as f64]);
+                    let min = l[0].min(l[1]).min(l[2]);
+                    if min > eps {
+                        assert!(visited.contains(&(r, c)), "missed ({r},{c}) of {v:?}");
+                    }
+                    if min < -eps {
+                        assert!(!visited.contains(&(r, c)), "extra ({r},{c}) of {v:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    fn random_point(rng: &mut SplitMix64, lo: f64, hi: f64) -> [f64; 2] {
+        [rng.range_f64(lo, hi), rng.range_f64(lo, hi)]
+    }
+
+    #[test]
+    fn random_triangles_match_brute_force() {
+        let mut rng = SplitMix64::new(0x7A);
+        let (rows, cols) = (23, 31);
+        for i in 0..3000 {
+            let v = match i % 6 {
+                // Inside the grid.
+                0 => [0; 3].map(|_| random_point(&mut rng, -0.5, 30.5)),
+                // Partially outside.
+                1 => [0; 3].map(|_| random_point(&mut rng, -20.0, 50.0)),
+                // Larger than the grid.
+                2 => [0; 3].map(|_| random_point(&mut rng, -500.0, 500.0)),
+                // Small.
+                3 => {
+                    let base = random_point(&mut rng, 0.0, 30.0);
+                    [0; 3].map(|_| {
+                        let d = random_point(&mut rng, -1.5, 1.5);
+                        [base[0] + d[0], base[1] + d[1]]
+                    })
+                }
+                // Sliver: third vertex close to the segment of the first two.
+                4 => {
+                    let a = random_point(&mut rng, -5.0, 35.0);
+                    let b = random_point(&mut rng, -5.0, 35.0);
+                    let t = rng.next_f64();
+                    let off = rng.range_f64(-1e-3, 1e-3) * 10f64.powi(-(rng.below(12) as i32));
+                    let m = [a[0] + t * (b[0] - a[0]) + off, a[1] + t * (b[1] - a[1]) - off];
+                    [a, b, m]
+                }
+                // Integer and half-integer vertices: centres exactly on edges.
+                _ => [0; 3].map(|_| [(rng.below(70) as f64 - 20.0) / 2.0, (rng.below(90) as f64 - 20.0) / 2.0]),
+            };
+            check_triangle(v, rows, cols);
+        }
+    }
+
+    #[test]
+    fn huge_and_far_triangles_match_brute_force() {
+        let mut rng = SplitMix64::new(0x7B);
+        for scale in [1e3, 1e6, 1e9, 1e12, 1e15, 1e100, 1e149] {
+            for _ in 0..100 {
+                let v = [0; 3].map(|_| random_point(&mut rng, -scale, scale));
+                check_triangle(v, 9, 13);
+            }
+            // A huge triangle that surely covers the grid.
+            check_triangle([[-scale, -scale], [-scale, 3.0 * scale], [3.0 * scale, -scale]], 9, 13);
+        }
+        assert!(rasterized([[0.0, 0.0], [1e151, 0.0], [0.0, 1e151]], 5, 5).is_empty());
+        assert!(rasterized([[0.0, 0.0], [f64::NAN, 0.0], [0.0, 5.0]], 5, 5).is_empty());
+        assert!(rasterized([[0.0, 0.0], [f64::INFINITY, 0.0], [0.0, 5.0]], 5, 5).is_empty());
+    }
+
+    #[test]
+    fn degenerate_triangles_visit_nothing() {
+        let cases = [
+            [[1.0, 1.0], [1.0, 1.0], [3.0, 4.0]],
+            [[1.0, 1.0], [3.0, 4.0], [3.0, 4.0]],
+            [[2.0, 2.0], [2.0, 2.0], [2.0, 2.0]],
+            [[0.0, 0.0], [2.0, 2.0], [4.0, 4.0]],
+            [[1.0, 0.0], [1.0, 3.0], [1.0, 7.0]],
+            [[0.0, 2.0], [5.0, 2.0], [3.0, 2.0]],
+        ];
+        for v in cases {
+            assert!(rasterized(v, 10, 10).is_empty(), "{v:?}");
+            check_triangle(v, 10, 10);
+        }
+        assert!(rasterized([[0.0, 0.0], [0.0, 5.0], [5.0, 0.0]], 0, 5).is_empty());
+    }
+
+    #[test]
+    fn closed_boundary_and_orientation() {
+        // Right triangle with integer vertices: edges pass through centres exactly.
+        let v = [[0.0, 0.0], [0.0, 4.0], [4.0, 0.0]];
+        let cells: Vec<(usize, usize)> = rasterized(v, 10, 10).iter().map(|x| (x.0, x.1)).collect();
+        let want: Vec<(usize, usize)> = (0..5).flat_map(|r| (0..5 - r).map(move |c| (r, c))).collect();
+        assert_eq!(cells, want);
+        // Same set for every vertex order and orientation.
+        for perm in [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]] {
+            let p = [v[perm[0]], v[perm[1]], v[perm[2]]];
+            let cells_p: Vec<(usize, usize)> = rasterized(p, 10, 10).iter().map(|x| (x.0, x.1)).collect();
+            assert_eq!(cells_p, want);
+        }
+        // Vertex weights at the vertices.
+        let mut at_vertex = None;
+        rasterize_triangle(v, 10, 10, |r, c, b| {
+            if (r, c) == (0, 4) {
+                at_vertex = Some(b);
+            }
+        });
+        assert_eq!(at_vertex, Some([0.0, 1.0, 0.0]));
+    }
+
+    /// Every centre of the closed convex quad `q` (exact integer test) is covered by one of the two
+    /// triangles of the split along the diagonal q0-q2.
+    fn check_split_quad_exact(q: [[f64; 2]; 4], rows: usize, cols: usize) {
+        let mut covered = vec![false; rows * cols];
+        for tri in [[q[0], q[1], q[2]], [q[0], q[2], q[3]]] {
+            rasterize_triangle(tri, rows, cols, |r, c, _| covered[r * cols + c] = true);
+        }
+        let qi = q.map(|p| [(p[0] * 2.0) as i64, (p[1] * 2.0) as i64]);
+        let orient = |a: [i64; 2], b: [i64; 2], p: [i64; 2]| (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
+        let sign = orient(qi[0], qi[1], qi[2]).signum();
+        for r in 0..rows {
+            for c in 0..cols {
+                let p = [2 * r as i64, 2 * c as i64];
+                let inside = (0..4).all(|i| sign * orient(qi[i], qi[(i + 1) % 4], p) >= 0);
+                if inside {
+                    assert!(covered[r * cols + c], "gap at ({r},{c}) in {q:?}");
+                }
+            }
+        }
+    }
+
+    fn is_strictly_convex(q: [[f64; 2]; 4]) -> bool {
+        let cross = |a: [f64; 2], b: [f64; 2], c: [f64; 2]| (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+        let s: Vec<f64> = (0..4).map(|i| cross(q[i], q[(i + 1) % 4], q[(i + 2) % 4])).collect();
+        s.iter().all(|&x| x > 0.0) || s.iter().all(|&x| x < 0.0)
+    }
+
+    #[test]
+    fn split_quads_leave_no_gap() {
+        let mut rng = SplitMix64::new(0x7C);
+        // Half-integer quads: every f64 operation is exact, so the test is exact.
+        let mut tested = 0;
+        while tested < 400 {
+            let q = [0; 4].map(|_| [(rng.below(60) as f64 - 15.0) / 2.0, (rng.below(60) as f64 - 15.0) / 2.0]);
+            if is_strictly_convex(q) {
+                check_split_quad_exact(q, 17, 19);
+                tested += 1;
+            }
+        }
+        // Axis-aligned square split along its diagonal through centres (k, k).
+        check_split_quad_exact([[0.0, 0.0], [0.0, 10.0], [10.0, 10.0], [10.0, 0.0]], 12, 12);
+    }
+
+    #[test]
+    fn split_float_quads_cover_their_diagonal_and_interior() {
+        let mut rng = SplitMix64::new(0x7D);
+        let (rows, cols) = (21, 21);
+        for _ in 0..1000 {
+            // A diagonal through the centre (pr, pc) in real arithmetic; the f64 endpoints put the
+            // centre within rounding of the shared edge, which both triangles evaluate identically.
+            let (pr, pc) = ((3 + rng.below(15)) as f64, (3 + rng.below(15)) as f64);
+            let dir = [[1.0, 2.0], [1.0, 0.0], [0.0, 1.0], [3.0, -1.0], [0.7, 0.3]][rng.below(5)];
+            let (t0, t1) = (rng.range_f64(0.3, 3.0), rng.range_f64(0.3, 3.0));
+            let a = [pr - t0 * dir[0], pc - t0 * dir[1]];
+            let b = [pr + t1 * dir[0], pc + t1 * dir[1]];
+            let normal = [-dir[1], dir[0]];
+            let (s0, s1) = (rng.range_f64(0.5, 4.0), rng.range_f64(0.5, 4.0));
+            let (u0, u1) = (rng.range_f64(0.1, 0.9), rng.range_f64(0.1, 0.9));
+            let side = |s: f64, u: f64| [a[0] + u * (b[0] - a[0]) + s * normal[0], a[1] + u * (b[1] - a[1]) + s * normal[1]];
+            let q = [a, side(s0, u0), b, side(-s1, u1)];
+            let mut covered = vec![false; rows * cols];
+            for tri in [[q[0], q[1], q[2]], [q[0], q[2], q[3]]] {
+                rasterize_triangle(tri, rows, cols, |r, c, _| covered[r * cols + c] = true);
+            }
+            assert!(covered[pr as usize * cols + pc as usize], "diagonal centre {q:?}");
+            // Centres inside the quad by a clear margin are covered.
+            for r in 0..rows {
+                for c in 0..cols {
+                    let p = [r as f64, c as f64];
+                    let margin = (0..4)
+                        .map(|i| {
+                            let (e0, e1) = (q[i], q[(i + 1) % 4]);
+                            let len = ((e1[0] - e0[0]).powi(2) + (e1[1] - e0[1]).powi(2)).sqrt();
+                            ((e1[0] - e0[0]) * (p[1] - e0[1]) - (e1[1] - e0[1]) * (p[0] - e0[0])) / len
+                        })
+                        .collect::<Vec<f64>>();
+                    let inside = margin.iter().all(|&m| m > 1e-9) || margin.iter().all(|&m| m < -1e-9);
+                    if inside {
+                        assert!(covered[r * cols + c], "gap at ({r},{c}) in {q:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn first_true_near_finds_the_threshold() {
+        for lo in -3..3i64 {
+            for hi in lo - 1..lo + 12 {
+                for threshold in lo - 2..hi + 3 {
+                    for guess in [-1e300, -5.0, 0.0, 2.5, 7.0, 1e300, f64::NAN] {
+                        let got = first_true_near(lo, hi, guess, |c| c >= threshold);
+                        let want = threshold.clamp(lo, hi + 1).max(lo);
+                        let want = if lo > hi { hi + 1 } else { want };
+                        assert_eq!(got, want, "lo {lo} hi {hi} t {threshold} g {guess}");
+                    }
+                }
+            }
+        }
+    }
+}
