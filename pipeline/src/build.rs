@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::time::Instant;
 
 use cofls_manifests::{config_hash, key_change, stage_key, Cause, Digest, KeyParts, Manifest, OutputFile, StageShardEntry};
 use cofls_schemas::parquet_io::encode_parquet;
@@ -19,7 +20,7 @@ use crate::plan::{in_part, plan_shards, Shard};
 use crate::progress::Progress;
 use crate::registry::{StageDef, StageOutput, STAGES};
 use crate::store::{remove_stale_tmp, write_atomic, OutputLayout, StatCache};
-use crate::work::{RunContext, ShardWork};
+use crate::work::{Part, RunContext, ShardWork};
 
 pub struct BuildOptions {
     pub bundle: PathBuf,
@@ -32,19 +33,24 @@ pub struct BuildOptions {
 }
 
 /// What happened to one (stage, shard).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Decision {
     pub stage: String,
     pub shard: u32,
     /// `None` when reused.
     pub cause: Option<String>,
+    pub compute_s: f64,
+    pub write_s: f64,
 }
 
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageTally {
     pub recomputed: u32,
     pub reused: u32,
     pub causes: BTreeMap<String, u32>,
+    /// Worker time spent computing and writing (encode + file) this stage's shards.
+    pub compute_s: f64,
+    pub write_s: f64,
 }
 
 /// The record of a build (not part of the dataset): per stage, what was recomputed and why.
@@ -69,7 +75,10 @@ impl BuildReport {
             .map(|(name, t)| {
                 let causes: Vec<String> = t.causes.iter().map(|(c, n)| format!("{c} {n}")).collect();
                 let why = if causes.is_empty() { String::new() } else { format!(" ({})", causes.join(", ")) };
-                format!("{name:<9} recomputed {:>4}  reused {:>4}{why}", t.recomputed, t.reused)
+                format!(
+                    "{name:<9} recomputed {:>4}  reused {:>4}  compute {:>7.2} s  write {:>6.2} s{why}",
+                    t.recomputed, t.reused, t.compute_s, t.write_s
+                )
             })
             .collect()
     }
@@ -179,6 +188,8 @@ fn tally(done: &[(Arc<StageShardEntry>, Decision)], shards: u32, part: Option<(u
     let mut report = BuildReport { shards, part, ..Default::default() };
     for (_, d) in done {
         let t = report.stages.entry(d.stage.clone()).or_default();
+        t.compute_s += d.compute_s;
+        t.write_s += d.write_s;
         match &d.cause {
             None => t.reused += 1,
             Some(c) => {
@@ -291,22 +302,28 @@ fn process_shard(
 ) -> Result<ShardDone, PipelineError> {
     let mut work = ShardWork::new(run, shard);
     let mut out = Vec::new();
-    for def in &STAGES {
+    for (k, def) in STAGES.iter().enumerate() {
         let ups = upstream_keys(def, &work.entries);
         let cfg_hash = hashes.get(def.name).copied().unwrap_or_default();
         let key = stage_key(def.name, def.version, &cfg_hash, &ups, &shard.fingerprint);
         let parts = KeyParts { version: def.version, config_hash: &cfg_hash, upstream_keys: &ups, input_fingerprint: &shard.fingerprint };
         let prev = previous.get(&(def.name.to_string(), shard.index));
+        let (mut compute_s, mut write_s) = (0.0, 0.0);
         let (entry, cause) = match decide(run, def, prev, &parts, &key) {
             Ok(prev) => (Arc::new(prev.clone()), None),
             Err(cause) => {
+                let started = Instant::now();
                 let output = (def.run)(&mut work)?;
+                compute_s = started.elapsed().as_secs_f64();
                 let entry = write_outputs(run, def, shard, &key, &parts, output)?;
+                write_s = started.elapsed().as_secs_f64() - compute_s;
                 (Arc::new(entry), Some(cause.as_str().to_string()))
             }
         };
         work.entries.insert(def.name, entry.clone());
-        out.push((entry, Decision { stage: def.name.to_string(), shard: shard.index, cause }));
+        let later: Vec<Part> = STAGES[k + 1..].iter().flat_map(|s| s.reads.iter().copied()).collect();
+        work.data.keep_only(&later);
+        out.push((entry, Decision { stage: def.name.to_string(), shard: shard.index, cause, compute_s, write_s }));
         progress.step(def.name, shard.index);
     }
     Ok(out)

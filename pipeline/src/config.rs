@@ -26,7 +26,7 @@ pub struct PipelineConfig {
 
 impl Default for PipelineConfig {
     fn default() -> Self {
-        Self { episodes_per_shard: 8, max_reject_fraction: 1.0 }
+        Self { episodes_per_shard: 4, max_reject_fraction: 1.0 }
     }
 }
 

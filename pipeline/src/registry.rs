@@ -22,7 +22,7 @@ use serde_json::Value;
 use crate::config::Config;
 use crate::error::PipelineError;
 use crate::inputs::EpisodeUnit;
-use crate::work::{rows, ShardWork};
+use crate::work::{rows, Part, ShardWork};
 
 /// One output table of a (stage, shard).
 pub struct TableBatch {
@@ -42,6 +42,8 @@ pub struct StageDef {
     pub name: &'static str,
     pub version: u32,
     pub upstream: &'static [&'static str],
+    /// The parts of the shard's working set the adapter reads (so the runner can free the rest).
+    pub reads: &'static [Part],
     /// Output table ids (a stage's rejects are `rejects/<stage>`).
     pub tables: &'static [&'static str],
     pub config: fn(&Config) -> Value,
@@ -58,6 +60,7 @@ pub const STAGES: [StageDef; 6] = [
         name: ingest::NAME,
         version: ingest::VERSION,
         upstream: &[],
+        reads: &[],
         tables: &["episodes", "frames", "rejects/ingest"],
         config: |c| json(&c.ingest),
         run: run_ingest,
@@ -66,6 +69,7 @@ pub const STAGES: [StageDef; 6] = [
         name: expand::NAME,
         version: expand::VERSION,
         upstream: &["ingest"],
+        reads: &[Part::Frames, Part::Obs],
         tables: &["slots", "rejects/expand"],
         config: |c| json(&c.expand),
         run: run_expand,
@@ -74,6 +78,7 @@ pub const STAGES: [StageDef; 6] = [
         name: bev::NAME,
         version: bev::VERSION,
         upstream: &["ingest"],
+        reads: &[Part::Frames, Part::Obs],
         tables: &["bev", "rejects/bev"],
         config: |c| json(&c.bev),
         run: run_bev,
@@ -82,6 +87,7 @@ pub const STAGES: [StageDef; 6] = [
         name: geodesic::NAME,
         version: geodesic::VERSION,
         upstream: &["expand", "bev"],
+        reads: &[Part::Frames, Part::Slots, Part::Bev],
         tables: &["geodesic", "rejects/geodesic"],
         config: |c| json(&c.geodesic),
         run: run_geodesic,
@@ -90,6 +96,7 @@ pub const STAGES: [StageDef; 6] = [
         name: field::NAME,
         version: field::VERSION,
         upstream: &["geodesic", "bev"],
+        reads: &[Part::Geodesic],
         tables: &["fields"],
         config: |c| json(&c.field),
         run: run_field,
@@ -98,6 +105,7 @@ pub const STAGES: [StageDef; 6] = [
         name: targets::NAME,
         version: targets::VERSION,
         upstream: &["geodesic", "expand", "ingest"],
+        reads: &[Part::Geodesic, Part::Slots, Part::Frames],
         tables: &["targets"],
         config: |c| json(&c.targets),
         run: run_targets,

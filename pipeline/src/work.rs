@@ -61,6 +61,17 @@ impl RunContext {
     }
 }
 
+/// A part of the working set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Part {
+    Episodes,
+    Frames,
+    Obs,
+    Slots,
+    Bev,
+    Geodesic,
+}
+
 /// The typed tables of one shard held in memory.
 #[derive(Default)]
 pub struct ShardData {
@@ -147,6 +158,31 @@ impl<'a> ShardWork<'a> {
             self.data.geodesic = Some(self.load::<GeodesicRow>("geodesic", "geodesic")?);
         }
         Ok(())
+    }
+}
+
+impl ShardData {
+    /// Frees every part no later stage reads (memory is bounded by what is still needed).
+    pub fn keep_only(&mut self, needed: &[Part]) {
+        let keep = |p: Part| needed.contains(&p);
+        if !keep(Part::Episodes) {
+            self.episodes = None;
+        }
+        if !keep(Part::Frames) {
+            self.frames = None;
+        }
+        if !keep(Part::Obs) {
+            self.obs = None;
+        }
+        if !keep(Part::Slots) {
+            self.slots = None;
+        }
+        if !keep(Part::Bev) {
+            self.bev = None;
+        }
+        if !keep(Part::Geodesic) {
+            self.geodesic = None;
+        }
     }
 }
 

@@ -5,16 +5,53 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use arrow_array::cast::AsArray;
-use arrow_array::types::{Float16Type, Float32Type, UInt16Type, UInt32Type, UInt8Type};
+use arrow_array::types::{Float32Type, UInt16Type, UInt32Type, UInt8Type};
 use arrow_array::{
-    Array, ArrayRef, BinaryArray, BooleanArray, FixedSizeListArray, Float16Array, Float32Array, ListArray, RecordBatch, StringArray,
-    UInt16Array, UInt32Array, UInt8Array,
+    Array, ArrayRef, BinaryArray, BooleanArray, FixedSizeBinaryArray, FixedSizeListArray, Float32Array, ListArray, RecordBatch,
+    StringArray, UInt16Array, UInt32Array, UInt8Array,
 };
-use arrow_buffer::OffsetBuffer;
+use arrow_buffer::{Buffer, OffsetBuffer};
 use arrow_schema::{DataType, Field, FieldRef, Schema};
 use half::f16;
 
 use crate::SchemaError;
+
+/// A value stored in raster blobs: little-endian, fixed width.
+pub trait RasterValue: Copy {
+    const BYTES: usize;
+    fn put(self, out: &mut Vec<u8>);
+    fn get(b: &[u8]) -> Self;
+}
+
+impl RasterValue for u8 {
+    const BYTES: usize = 1;
+    fn put(self, out: &mut Vec<u8>) {
+        out.push(self);
+    }
+    fn get(b: &[u8]) -> Self {
+        b[0]
+    }
+}
+
+impl RasterValue for f32 {
+    const BYTES: usize = 4;
+    fn put(self, out: &mut Vec<u8>) {
+        out.extend_from_slice(&self.to_le_bytes());
+    }
+    fn get(b: &[u8]) -> Self {
+        f32::from_le_bytes([b[0], b[1], b[2], b[3]])
+    }
+}
+
+impl RasterValue for f16 {
+    const BYTES: usize = 2;
+    fn put(self, out: &mut Vec<u8>) {
+        out.extend_from_slice(&self.to_le_bytes());
+    }
+    fn get(b: &[u8]) -> Self {
+        f16::from_le_bytes([b[0], b[1]])
+    }
+}
 
 /// Accumulates named columns; `finish` makes the batch with the given schema metadata.
 #[derive(Default)]
@@ -81,19 +118,25 @@ impl Cols {
         self.push(name, Arc::new(fixed(Arc::new(Float32Array::from(flat)), DataType::Float32, n)), false);
         Ok(())
     }
-    pub fn fixed_f16<'a>(&mut self, name: &str, n: usize, v: impl Iterator<Item = &'a [f16]>) -> Result<(), SchemaError> {
-        let flat = flatten(name, n, v)?;
-        self.push(name, Arc::new(fixed(Arc::new(Float16Array::from(flat)), DataType::Float16, n)), false);
-        Ok(())
-    }
-    pub fn fixed_u8<'a>(&mut self, name: &str, n: usize, v: impl Iterator<Item = &'a [u8]>) -> Result<(), SchemaError> {
-        let flat = flatten(name, n, v)?;
-        self.push(name, Arc::new(fixed(Arc::new(UInt8Array::from(flat)), DataType::UInt8, n)), false);
-        Ok(())
-    }
-    pub fn fixed_u16<'a>(&mut self, name: &str, n: usize, v: impl Iterator<Item = &'a [u16]>) -> Result<(), SchemaError> {
-        let flat = flatten(name, n, v)?;
-        self.push(name, Arc::new(fixed(Arc::new(UInt16Array::from(flat)), DataType::UInt16, n)), false);
+    /// A raster column: one FixedSizeBinary(n * width) blob per row holding the row's n values
+    /// little-endian, row-major. (Parquet writers spend per-value work on list leaves; a blob
+    /// is one value per row, and readers reshape it with the geometry in the metadata.)
+    pub fn raster<'a, T: RasterValue + 'a>(&mut self, name: &str, n: usize, v: impl Iterator<Item = &'a [T]>) -> Result<(), SchemaError> {
+        let mut bytes = Vec::new();
+        let mut rows = 0usize;
+        for row in v {
+            if row.len() != n {
+                return Err(SchemaError::Shape { column: name.to_string(), expected: n, got: row.len() });
+            }
+            bytes.reserve(n * T::BYTES);
+            for &x in row {
+                x.put(&mut bytes);
+            }
+            rows += 1;
+        }
+        let width = (n * T::BYTES) as i32;
+        debug_assert_eq!(bytes.len(), rows * n * T::BYTES);
+        self.push(name, Arc::new(FixedSizeBinaryArray::new(width, Buffer::from_vec(bytes), None)), false);
         Ok(())
     }
 
@@ -192,17 +235,13 @@ impl<'a> ColReader<'a> {
         let v = self.fixed_values(name, n)?;
         Ok(v.as_primitive_opt::<Float32Type>().ok_or_else(|| self.wrong(name))?.values())
     }
-    pub fn fixed_f16(&self, name: &str, n: usize) -> Result<&'a [f16], SchemaError> {
-        let v = self.fixed_values(name, n)?;
-        Ok(v.as_primitive_opt::<Float16Type>().ok_or_else(|| self.wrong(name))?.values())
-    }
-    pub fn fixed_u8(&self, name: &str, n: usize) -> Result<&'a [u8], SchemaError> {
-        let v = self.fixed_values(name, n)?;
-        Ok(v.as_primitive_opt::<UInt8Type>().ok_or_else(|| self.wrong(name))?.values())
-    }
-    pub fn fixed_u16(&self, name: &str, n: usize) -> Result<&'a [u16], SchemaError> {
-        let v = self.fixed_values(name, n)?;
-        Ok(v.as_primitive_opt::<UInt16Type>().ok_or_else(|| self.wrong(name))?.values())
+    /// The rows of a raster column of n values each.
+    pub fn raster<T: RasterValue>(&self, name: &str, n: usize) -> Result<Vec<Vec<T>>, SchemaError> {
+        let col = self.column(name)?.as_fixed_size_binary_opt().ok_or_else(|| self.wrong(name))?;
+        if col.value_length() as usize != n * T::BYTES {
+            return Err(SchemaError::Shape { column: name.to_string(), expected: n * T::BYTES, got: col.value_length() as usize });
+        }
+        Ok((0..col.len()).map(|i| col.value(i).chunks_exact(T::BYTES).map(T::get).collect()).collect())
     }
 
     /// A List<FixedSizeList<f32, N>> column, row by row.

@@ -5,11 +5,13 @@
 use std::collections::HashMap;
 
 use arrow_array::RecordBatch;
+use arrow_schema::DataType;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::{EnabledStatistics, WriterProperties, WriterVersion};
+use parquet::schema::types::ColumnPath;
 
 use crate::SchemaError;
 
@@ -34,14 +36,32 @@ pub fn encode_parquet(batch: &RecordBatch, created_by: &str, opts: WriteOptions)
     let mut kv: Vec<(String, String)> = batch.schema().metadata().iter().map(|(k, v)| (k.clone(), v.clone())).collect();
     kv.push(("cofls.zstd_level".to_string(), opts.zstd_level.to_string()));
     kv.sort();
-    let props = WriterProperties::builder()
+    let mut props = WriterProperties::builder()
         .set_writer_version(WriterVersion::PARQUET_1_0)
         .set_compression(Compression::ZSTD(level))
+        // Dictionaries only pay off for repeated strings, which zstd compresses anyway; on the
+        // float rasters they are built and then abandoned.
+        .set_dictionary_enabled(false)
         .set_max_row_group_row_count(Some(opts.row_group_rows.max(1)))
         .set_statistics_enabled(EnabledStatistics::Page)
         .set_created_by(created_by.to_string())
-        .set_key_value_metadata(Some(kv.into_iter().map(|(k, v)| KeyValue::new(k, v)).collect()))
-        .build();
+        .set_key_value_metadata(Some(kv.into_iter().map(|(k, v)| KeyValue::new(k, v)).collect()));
+    for field in batch.schema().fields() {
+        let name = field.name().as_str();
+        // PNG bytes are already compressed, and min/max of them means nothing.
+        if name.ends_with("_png") {
+            props = props
+                .set_column_compression(ColumnPath::from(name), Compression::UNCOMPRESSED)
+                .set_column_statistics_enabled(ColumnPath::from(name), EnabledStatistics::None);
+        }
+        // Statistics serve predicates on keys and scalars; on the values of rasters and point
+        // lists they cost more than the encoding itself and answer no query.
+        if matches!(field.data_type(), DataType::FixedSizeList(..) | DataType::List(..)) {
+            let leaf = ColumnPath::new(vec![name.to_string(), "list".to_string(), "item".to_string()]);
+            props = props.set_column_statistics_enabled(leaf, EnabledStatistics::None);
+        }
+    }
+    let props = props.build();
     let mut writer = ArrowWriter::try_new(Vec::new(), batch.schema(), Some(props)).map_err(|e| SchemaError::Parquet(e.to_string()))?;
     writer.write(batch).map_err(|e| SchemaError::Parquet(e.to_string()))?;
     writer.into_inner().map_err(|e| SchemaError::Parquet(e.to_string()))

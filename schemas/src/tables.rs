@@ -34,6 +34,11 @@ impl FieldDtype {
     }
 }
 
+/// How per-cell columns are stored (also in every raster table's metadata).
+pub const RASTER_ENCODING: &str = "per-cell columns are fixed_size_binary blobs, one per row: rows*cols values \
+(rows*cols*2 for fields), little-endian, row-major; mask and pred u8, d_free d_obs d_w d_m f32, field f16 or f32 \
+as cofls.field_dtype says";
+
 /// A table: its name, and conversion of its rows to and from one Arrow batch.
 pub trait Table: Sized {
     const NAME: &'static str;
@@ -49,6 +54,7 @@ fn metadata<T: Table>(ctx: &TableContext, extra: &[(&str, String)]) -> HashMap<S
     m.insert("cofls.table".to_string(), T::NAME.to_string());
     if T::RASTER {
         m.insert(RASTER_METADATA_KEY.to_string(), ctx.geometry.to_metadata_json());
+        m.insert("cofls.raster_encoding".to_string(), RASTER_ENCODING.to_string());
     }
     for (k, v) in extra {
         m.insert((*k).to_string(), v.clone());
@@ -446,9 +452,9 @@ impl Table for BevRow {
         c.u32("n_free", rows.iter().map(|r| r.n_free));
         c.u32("n_vis", rows.iter().map(|r| r.n_vis));
         c.u32("n_eff", rows.iter().map(|r| r.n_eff));
-        c.fixed_u8("mask", n, rows.iter().map(|r| r.mask.as_slice()))?;
-        c.fixed_f32("d_free", n, rows.iter().map(|r| r.d_free.as_slice()))?;
-        c.fixed_f32("d_obs", n, rows.iter().map(|r| r.d_obs.as_slice()))?;
+        c.raster("mask", n, rows.iter().map(|r| r.mask.as_slice()))?;
+        c.raster("d_free", n, rows.iter().map(|r| r.d_free.as_slice()))?;
+        c.raster("d_obs", n, rows.iter().map(|r| r.d_obs.as_slice()))?;
         c.finish(metadata::<Self>(ctx, &[("cofls.mask_bits", "1 = M_free, 2 = M_vis, 4 = M_eff".to_string())]))
     }
 
@@ -458,9 +464,13 @@ impl Table for BevRow {
         let r = ColReader::new(batch, Self::NAME);
         let (id, fi, ar, ac) = (r.str("episode_id")?, r.u32("frame_idx")?, r.u16("agent_row")?, r.u16("agent_col")?);
         let (nf, nv, ne) = (r.u32("n_free")?, r.u32("n_vis")?, r.u32("n_eff")?);
-        let (mask, df, dob) = (r.fixed_u8("mask", n)?, r.fixed_f32("d_free", n)?, r.fixed_f32("d_obs", n)?);
-        Ok((0..batch.num_rows())
-            .map(|i| BevRow {
+        let (mask, df, dob) = (r.raster::<u8>("mask", n)?, r.raster::<f32>("d_free", n)?, r.raster::<f32>("d_obs", n)?);
+        Ok(mask
+            .into_iter()
+            .zip(df)
+            .zip(dob)
+            .enumerate()
+            .map(|(i, ((mask, d_free), d_obs))| BevRow {
                 episode_id: id.value(i).to_string(),
                 frame_idx: fi.value(i),
                 agent_row: ar.value(i),
@@ -468,9 +478,9 @@ impl Table for BevRow {
                 n_free: nf.value(i),
                 n_vis: nv.value(i),
                 n_eff: ne.value(i),
-                mask: mask[i * n..(i + 1) * n].to_vec(),
-                d_free: df[i * n..(i + 1) * n].to_vec(),
-                d_obs: dob[i * n..(i + 1) * n].to_vec(),
+                mask,
+                d_free,
+                d_obs,
             })
             .collect())
     }
@@ -534,9 +544,9 @@ impl Table for GeodesicRow {
         c.f32("w_g", rows.iter().map(|r| r.w_g));
         c.f32("w_obs", rows.iter().map(|r| r.w_obs));
         c.f32("b_obs", rows.iter().map(|r| r.b_obs));
-        c.fixed_f32("d_w", n, rows.iter().map(|r| r.d_w.as_slice()))?;
-        c.fixed_f32("d_m", n, rows.iter().map(|r| r.d_m.as_slice()))?;
-        c.fixed_u8("pred", n, rows.iter().map(|r| r.pred.as_slice()))?;
+        c.raster("d_w", n, rows.iter().map(|r| r.d_w.as_slice()))?;
+        c.raster("d_m", n, rows.iter().map(|r| r.d_m.as_slice()))?;
+        c.raster("pred", n, rows.iter().map(|r| r.pred.as_slice()))?;
         let steps = "codes 0..7 = (d_row, d_col) (1,0) (1,1) (0,1) (-1,1) (-1,0) (-1,-1) (0,-1) (1,-1); 255 = none";
         c.finish(metadata::<Self>(ctx, &[("cofls.pred_codes", steps.to_string())]))
     }
@@ -549,9 +559,13 @@ impl Table for GeodesicRow {
         let (ar, ac, gr, gc) = (r.u16("agent_row")?, r.u16("agent_col")?, r.u16("goal_row")?, r.u16("goal_col")?);
         let (ss, rc, adw, adm) = (r.bool("stop_snapped")?, r.u32("reachable_cells")?, r.f32("agent_d_w")?, r.f32("agent_d_m")?);
         let (wg, wo, bo) = (r.f32("w_g")?, r.f32("w_obs")?, r.f32("b_obs")?);
-        let (dw, dm, pred) = (r.fixed_f32("d_w", n)?, r.fixed_f32("d_m", n)?, r.fixed_u8("pred", n)?);
-        Ok((0..batch.num_rows())
-            .map(|i| GeodesicRow {
+        let (dw, dm, pred) = (r.raster::<f32>("d_w", n)?, r.raster::<f32>("d_m", n)?, r.raster::<u8>("pred", n)?);
+        Ok(dw
+            .into_iter()
+            .zip(dm)
+            .zip(pred)
+            .enumerate()
+            .map(|(i, ((d_w, d_m), pred))| GeodesicRow {
                 episode_id: id.value(i).to_string(),
                 frame_idx: fi.value(i),
                 slot: slot.value(i),
@@ -568,9 +582,9 @@ impl Table for GeodesicRow {
                 w_g: wg.value(i),
                 w_obs: wo.value(i),
                 b_obs: bo.value(i),
-                d_w: dw[i * n..(i + 1) * n].to_vec(),
-                d_m: dm[i * n..(i + 1) * n].to_vec(),
-                pred: pred[i * n..(i + 1) * n].to_vec(),
+                d_w,
+                d_m,
+                pred,
             })
             .collect())
     }
@@ -634,7 +648,7 @@ impl Table for FieldRow {
                         FieldValues::F32(_) => Err(wrong()),
                     })
                     .collect::<Result<_, _>>()?;
-                c.fixed_f16("field", n, vals.into_iter())?;
+                c.raster("field", n, vals.into_iter())?;
             }
             FieldDtype::F32 => {
                 let vals: Vec<&[f32]> = rows
@@ -644,7 +658,7 @@ impl Table for FieldRow {
                         FieldValues::F16(_) => Err(wrong()),
                     })
                     .collect::<Result<_, _>>()?;
-                c.fixed_f32("field", n, vals.into_iter())?;
+                c.raster("field", n, vals.into_iter())?;
             }
         }
         c.finish(metadata::<Self>(ctx, &[("cofls.field_dtype", ctx.field_dtype.as_str().to_string())]))
@@ -655,23 +669,21 @@ impl Table for FieldRow {
         let n = 2 * ctx.geometry.cells();
         let r = ColReader::new(batch, Self::NAME);
         let (id, fi, slot, cand) = (r.str("episode_id")?, r.u32("frame_idx")?, r.u8("slot")?, r.u16("candidate")?);
-        let field_of = |i: usize| -> Result<FieldValues, SchemaError> {
-            Ok(match ctx.field_dtype {
-                FieldDtype::F16 => FieldValues::F16(r.fixed_f16("field", n)?[i * n..(i + 1) * n].to_vec()),
-                FieldDtype::F32 => FieldValues::F32(r.fixed_f32("field", n)?[i * n..(i + 1) * n].to_vec()),
-            })
+        let fields: Vec<FieldValues> = match ctx.field_dtype {
+            FieldDtype::F16 => r.raster::<f16>("field", n)?.into_iter().map(FieldValues::F16).collect(),
+            FieldDtype::F32 => r.raster::<f32>("field", n)?.into_iter().map(FieldValues::F32).collect(),
         };
-        (0..batch.num_rows())
-            .map(|i| {
-                Ok(FieldRow {
-                    episode_id: id.value(i).to_string(),
-                    frame_idx: fi.value(i),
-                    slot: slot.value(i),
-                    candidate: cand.value(i),
-                    field: field_of(i)?,
-                })
+        Ok(fields
+            .into_iter()
+            .enumerate()
+            .map(|(i, field)| FieldRow {
+                episode_id: id.value(i).to_string(),
+                frame_idx: fi.value(i),
+                slot: slot.value(i),
+                candidate: cand.value(i),
+                field,
             })
-            .collect()
+            .collect())
     }
 }
 

@@ -62,10 +62,11 @@ def check_pyarrow(out, manifest):
                 fail(f"pyarrow: {table} raster metadata {geo} differs from the manifest")
     fields = pq.read_table(files_of(out, "fields")[0])
     ftype = fields.schema.field("field").type
-    if not pa.types.is_fixed_size_list(ftype) or ftype.list_size != 2 * cells:
-        fail(f"pyarrow: fields.field is {ftype}, expected fixed_size_list<halffloat>[{2 * cells}]")
-    if not pa.types.is_float16(ftype.value_type):
-        fail(f"pyarrow: fields.field values are {ftype.value_type}, expected halffloat")
+    if not pa.types.is_fixed_size_binary(ftype) or ftype.byte_width != 2 * 2 * cells:
+        fail(f"pyarrow: fields.field is {ftype}, expected fixed_size_binary[{4 * cells}] (f16 blobs)")
+    v = np.frombuffer(fields.column("field")[0].as_py(), dtype="<f2").reshape(raster["rows"], raster["cols"], 2)
+    if not np.isfinite(v).all():
+        fail("pyarrow: a stored field has non-finite values")
     print(f"pyarrow: {len(COLUMNS)} tables, columns and raster metadata ok")
 
 
@@ -80,7 +81,7 @@ def check_duckdb(out, manifest):
     if by_reason != counts.get("rejects", {}):
         fail(f"duckdb: rejects by reason {by_reason} differ from the manifest {counts.get('rejects')}")
     sample = con.sql(f"""
-        SELECT t.episode_id, t.frame_idx, t.slot, s.instruction, s.family, t.action, len(f.field) AS n_field,
+        SELECT t.episode_id, t.frame_idx, t.slot, s.instruction, s.family, t.action, octet_length(f.field) AS n_field,
                len(t.trajectory) AS n_traj
         FROM read_parquet({files_of(out, 'targets')!r}) t
         JOIN read_parquet({files_of(out, 'fields')!r}) f USING (episode_id, frame_idx, slot, candidate)
@@ -88,7 +89,7 @@ def check_duckdb(out, manifest):
         JOIN read_parquet({files_of(out, 'frames')!r}) fr USING (episode_id, frame_idx)
         LIMIT 50""").fetchall()
     cells = manifest["raster"]["rows"] * manifest["raster"]["cols"]
-    if not sample or any(r[6] != 2 * cells or r[7] != 202 for r in sample):
+    if not sample or any(r[6] != 4 * cells or r[7] != 202 for r in sample):
         fail("duckdb: joined sample has wrong shapes")
     print(f"duckdb: row counts match the manifest; joined sample of {len(sample)} ok")
 
@@ -105,12 +106,12 @@ def check_polars(out, manifest):
     joined = t.join(f, on=["episode_id", "frame_idx", "slot", "candidate"]).join(s, on=["episode_id", "frame_idx", "candidate"])
     if joined.height != t.height:
         fail(f"polars: the trainer join lost rows ({joined.height} of {t.height})")
-    field = np.asarray(joined["field"][0].to_list(), dtype=np.float32).reshape(rows, cols, 2)
+    field = np.frombuffer(joined["field"][0], dtype="<f2").reshape(rows, cols, 2)
     traj = np.asarray(joined["trajectory"][0].to_list(), dtype=np.float32).reshape(101, 2)
     if field.shape != (rows, cols, 2) or not np.all(traj[0] == 0):
         fail("polars: sample shapes or trajectory origin wrong")
     g = pl.read_parquet(files_of(out, "geodesic")[0])
-    d_w = np.asarray(g["d_w"][0].to_list(), dtype=np.float32).reshape(rows, cols)
+    d_w = np.frombuffer(g["d_w"][0], dtype="<f4").reshape(rows, cols)
     if not np.isfinite(d_w).any():
         fail("polars: geodesic d_w has no finite value")
     print(f"polars: every table reads; trainer join keeps {joined.height} rows; field {field.shape}, trajectory {traj.shape}")
