@@ -278,10 +278,48 @@ pub fn rasterize_triangle(v: [[f64; 2]; 3], rows: usize, cols: usize, mut f: imp
     }
 }
 
+/// The same cell set as [`rasterize_triangle`], as row spans: calls `f(r, c_lo, c_hi)` once per
+/// row with at least one covered centre, columns `c_lo..=c_hi` inclusive. For callers that need
+/// no barycentric weights (or evaluate a plane themselves), this skips the per-cell edge tests.
+pub fn triangle_row_spans(v: [[f64; 2]; 3], rows: usize, cols: usize, mut f: impl FnMut(usize, usize, usize)) {
+    let Some(tri) = Triangle::new(v) else { return };
+    if rows == 0 || cols == 0 {
+        return;
+    }
+    let (last_row, last_col) = ((rows - 1) as f64, (cols - 1) as f64);
+    if tri.max_r < 0.0 || tri.min_r > last_row || tri.max_c < 0.0 || tri.min_c > last_col {
+        return;
+    }
+    let first_r = tri.min_r.max(0.0).ceil() as usize;
+    let last_r = tri.max_r.min(last_row).floor() as usize;
+    let box_lo = tri.min_c.max(0.0).ceil() as i64;
+    let box_hi = tri.max_c.min(last_col).floor() as i64;
+    for r in first_r..=last_r {
+        let rf = r as f64;
+        let (lo, hi) = tri.row_interval(rf, &tri.row_terms(rf), box_lo, box_hi);
+        if lo <= hi {
+            f(r, lo as usize, hi as usize);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::test_rng::SplitMix64;
+
+    #[test]
+    fn row_spans_cover_exactly_the_rasterized_cells() {
+        let mut rng = SplitMix64::new(99);
+        for _ in 0..3000 {
+            let v = [0, 1, 2].map(|_| [rng.range_f64(-8.0, 30.0), rng.range_f64(-8.0, 45.0)]);
+            let mut from_cells = Vec::new();
+            rasterize_triangle(v, 23, 37, |r, c, _| from_cells.push((r, c)));
+            let mut from_spans = Vec::new();
+            triangle_row_spans(v, 23, 37, |r, lo, hi| from_spans.extend((lo..=hi).map(|c| (r, c))));
+            assert_eq!(from_spans, from_cells, "{v:?}");
+        }
+    }
 
     type Visit = (usize, usize, [u64; 3]);
 

@@ -14,7 +14,6 @@
 use cofls_bundle::ReasonCode;
 use cofls_kernels::edt::Edt;
 use cofls_kernels::grid::dilate8;
-use cofls_kernels::raster::rasterize_triangle;
 use cofls_schemas::{mask_bits, BevRow, FrameRow, RasterGeometry, RejectRow};
 use serde::{Deserialize, Serialize};
 
@@ -191,12 +190,44 @@ fn rasterize_free(pose: &Pose, nav: &NavIndex, ctx: &BevContext, s: &mut BevScra
             continue;
         }
         let free = &mut s.free;
-        rasterize_triangle(cells, g.rows, g.cols, |r, c, bary| {
-            let h = bary[0] * heights[0] + bary[1] * heights[1] + bary[2] * heights[2];
-            if h.abs() <= tol {
-                free[r * g.cols + c] = true;
+        // Heights interpolate linearly, so a triangle whose corners are all within tolerance is
+        // within it everywhere; otherwise its plane is evaluated per cell.
+        let flat = heights.iter().all(|h| h.abs() <= tol);
+        let plane = HeightPlane::new(&cells, &heights);
+        cofls_kernels::raster::triangle_row_spans(cells, g.rows, g.cols, |r, c_lo, c_hi| {
+            let row = &mut free[r * g.cols..(r + 1) * g.cols];
+            for (c, cell) in row.iter_mut().enumerate().take(c_hi + 1).skip(c_lo) {
+                if flat || plane.as_ref().is_some_and(|p| p.at(r as f64, c as f64).abs() <= tol) {
+                    *cell = true;
+                }
             }
         });
+    }
+}
+
+/// The height above the agent's floor over a triangle, as a plane in cell coordinates.
+struct HeightPlane {
+    h0: f64,
+    r0: f64,
+    c0: f64,
+    dh_dr: f64,
+    dh_dc: f64,
+}
+
+impl HeightPlane {
+    fn new(cells: &[[f64; 2]; 3], heights: &[f64; 3]) -> Option<Self> {
+        let (a, b, c) = (cells[0], cells[1], cells[2]);
+        let (ur, uc, uh) = (b[0] - a[0], b[1] - a[1], heights[1] - heights[0]);
+        let (vr, vc, vh) = (c[0] - a[0], c[1] - a[1], heights[2] - heights[0]);
+        let det = ur * vc - uc * vr;
+        if det == 0.0 {
+            return None;
+        }
+        Some(Self { h0: heights[0], r0: a[0], c0: a[1], dh_dr: (uh * vc - uc * vh) / det, dh_dc: (ur * vh - uh * vr) / det })
+    }
+
+    fn at(&self, r: f64, c: f64) -> f64 {
+        self.h0 + self.dh_dr * (r - self.r0) + self.dh_dc * (c - self.c0)
     }
 }
 
@@ -231,15 +262,24 @@ pub fn column_free_ranges(depth_mm: &[u16], ctx: &BevContext) -> Vec<f64> {
     let (w, h) = (cam.width as usize, cam.height as usize);
     let half = (ctx.cfg.horizon_band_min_rows as usize).max(h / ctx.cfg.horizon_band_divisor as usize);
     let (top, bottom) = ((h / 2).saturating_sub(half), (h / 2 + half).min(h));
-    let z_max = ctx.geometry.x_max_m;
-    (0..w)
-        .map(|u| {
-            let min_z = (top..bottom).filter_map(|v| cam.depth_m(depth_mm[v * w + u])).fold(f64::INFINITY, f64::min);
-            if min_z.is_finite() {
-                cam.horizontal_range(u as u32, min_z)
-            } else {
-                z_max
+    // Minimum over the band in raw millimetres, row by row (contiguous reads); invalid samples
+    // (0, or below the sensor's minimum) never win.
+    let min_valid_mm = (cam.depth_min_m * 1000.0).ceil().max(1.0) as u16;
+    let mut col_min = vec![u16::MAX; w];
+    for row in depth_mm[top * w..bottom * w].chunks_exact(w) {
+        for (m, &d) in col_min.iter_mut().zip(row) {
+            if d >= min_valid_mm && d < *m {
+                *m = d;
             }
+        }
+    }
+    let z_max = ctx.geometry.x_max_m;
+    col_min
+        .iter()
+        .enumerate()
+        .map(|(u, &mm)| match cam.depth_m(mm) {
+            Some(z) if mm != u16::MAX => cam.horizontal_range(u as u32, z),
+            _ => z_max,
         })
         .collect()
 }

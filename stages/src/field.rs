@@ -56,21 +56,33 @@ impl FieldConfig {
     }
 }
 
-/// Reusable buffers of one worker. The escape directions depend only on the reachable set,
-/// which all slots of a frame share, so they are cached per reachable set.
+/// Reusable buffers of one worker. Everything that depends only on the reachable set (which all
+/// slots of a frame share) is cached per reachable set: the escape directions and the stencil of
+/// each reachable cell.
 #[derive(Default)]
 pub struct FieldScratch {
     reach: Vec<bool>,
     cached_reach: Vec<bool>,
     /// Unit vectors (v_fwd, v_lft) toward the nearest reachable cell; zero on reachable cells.
     escape: Vec<f32>,
+    /// Reachable cells with the axis neighbours that are reachable too.
+    stencils: Vec<Stencil>,
     nearest: Vec<u32>,
     dist: Vec<f32>,
     edt: Edt,
 }
 
+/// A reachable cell and its reachable axis neighbours (`None` where off the raster or not
+/// reachable): previous/next row (x_fwd) and previous/next column (y_lft).
+#[derive(Debug, Clone, Copy)]
+struct Stencil {
+    i: u32,
+    row: [Option<u32>; 2],
+    col: [Option<u32>; 2],
+}
+
 impl FieldScratch {
-    fn update_escape(&mut self, g: &RasterGeometry) {
+    fn update_for_reach(&mut self, g: &RasterGeometry) {
         if self.cached_reach == self.reach {
             return;
         }
@@ -80,14 +92,43 @@ impl FieldScratch {
         self.edt.run(&self.reach, g.rows, g.cols, &mut self.dist, Some(&mut self.nearest));
         self.escape.clear();
         self.escape.resize(2 * n, 0.0);
-        for i in 0..n {
-            if !self.reach[i] {
-                let u = escape_direction(self.nearest[i], g, i / g.cols, i % g.cols);
-                self.escape[2 * i] = u[0];
-                self.escape[2 * i + 1] = u[1];
+        self.stencils.clear();
+        for r in 0..g.rows {
+            for c in 0..g.cols {
+                let i = r * g.cols + c;
+                if self.reach[i] {
+                    self.stencils.push(self.stencil(g, r, c));
+                } else if self.nearest[i] != u32::MAX {
+                    let site = self.nearest[i] as usize;
+                    let (dx, dy) = ((site / g.cols) as f32 - r as f32, (site % g.cols) as f32 - c as f32);
+                    let inv = 1.0 / (dx * dx + dy * dy).sqrt();
+                    self.escape[2 * i] = dx * inv;
+                    self.escape[2 * i + 1] = dy * inv;
+                }
             }
         }
         self.cached_reach.clone_from(&self.reach);
+    }
+
+    fn stencil(&self, g: &RasterGeometry, r: usize, c: usize) -> Stencil {
+        let i = r * g.cols + c;
+        let at = |ok: bool, j: usize| (ok && self.reach[j]).then_some(j as u32);
+        Stencil {
+            i: i as u32,
+            row: [at(r > 0, i.wrapping_sub(g.cols)), at(r + 1 < g.rows, i + g.cols)],
+            col: [at(c > 0, i.wrapping_sub(1)), at(c + 1 < g.cols, i + 1)],
+        }
+    }
+}
+
+/// One component of grad D_w at a cell from its reachable neighbours on that axis: central where
+/// both are reachable, one-sided where one is, `None` where neither is.
+fn axis_gradient(d_w: &[f32], center: usize, nb: [Option<u32>; 2], inv_res: f32) -> Option<f32> {
+    match nb {
+        [Some(a), Some(b)] => Some(0.5 * (d_w[b as usize] - d_w[a as usize]) * inv_res),
+        [None, Some(b)] => Some((d_w[b as usize] - d_w[center]) * inv_res),
+        [Some(a), None] => Some((d_w[center] - d_w[a as usize]) * inv_res),
+        [None, None] => None,
     }
 }
 
@@ -95,24 +136,28 @@ impl FieldScratch {
 pub fn velocity_field(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) -> Vec<f32> {
     s.reach.clear();
     s.reach.extend(geo.d_w.iter().map(|d| d.is_finite()));
-    s.update_escape(g);
+    s.update_for_reach(g);
     let esc = cfg.escape_speed as f32;
     let mut v: Vec<f32> = s.escape.iter().map(|e| esc * e).collect();
     let inv_norm = (1.0 / cfg.v_norm) as f32;
-    let grad = Gradient { d_w: &geo.d_w, rows: g.rows, cols: g.cols, inv_res: (1.0 / g.res_m) as f32 };
-    for i in (0..g.cells()).filter(|&i| s.reach[i]) {
-        let u = match grad.at(i) {
-            Some((gx, gy)) => {
+    let eps = cfg.epsilon as f32;
+    let inv_res = (1.0 / g.res_m) as f32;
+    for st in &s.stencils {
+        let i = st.i as usize;
+        let gx = axis_gradient(&geo.d_w, i, st.row, inv_res);
+        let gy = axis_gradient(&geo.d_w, i, st.col, inv_res);
+        let u = match (gx, gy) {
+            (Some(gx), Some(gy)) => {
                 let (gx, gy) = (geo.w_g * gx, geo.w_g * gy);
                 let norm = (gx * gx + gy * gy).sqrt();
-                let eps = cfg.epsilon as f32;
                 if norm <= eps {
                     predecessor_direction(geo.pred[i])
                 } else {
-                    [-gx / (norm + eps), -gy / (norm + eps)]
+                    let inv = -1.0 / (norm + eps);
+                    [gx * inv, gy * inv]
                 }
             }
-            None => predecessor_direction(geo.pred[i]),
+            _ => predecessor_direction(geo.pred[i]),
         };
         let scale = geo.d_m[i] * inv_norm;
         v[2 * i] = scale * u[0];
@@ -129,52 +174,6 @@ fn predecessor_direction(pred: u8) -> [f32; 2] {
     let (dr, dc) = STEPS[pred as usize];
     let norm = (f32::from(dr).powi(2) + f32::from(dc).powi(2)).sqrt();
     [f32::from(dr) / norm, f32::from(dc) / norm]
-}
-
-/// grad D_w from reachable (finite) values only.
-struct Gradient<'a> {
-    d_w: &'a [f32],
-    rows: usize,
-    cols: usize,
-    inv_res: f32,
-}
-
-impl Gradient<'_> {
-    /// One axis: central difference when both neighbours are reachable, one-sided when one is,
-    /// `None` when neither is.
-    fn axis(&self, center: usize, lo: Option<usize>, hi: Option<usize>) -> Option<f32> {
-        let d = self.d_w;
-        let lo = lo.filter(|&j| d[j].is_finite());
-        let hi = hi.filter(|&j| d[j].is_finite());
-        match (lo, hi) {
-            (Some(a), Some(b)) => Some(0.5 * (d[b] - d[a]) * self.inv_res),
-            (None, Some(b)) => Some((d[b] - d[center]) * self.inv_res),
-            (Some(a), None) => Some((d[center] - d[a]) * self.inv_res),
-            (None, None) => None,
-        }
-    }
-
-    /// (d/dx_fwd, d/dy_lft) at cell i (rows grow with x_fwd, columns with y_lft).
-    fn at(&self, i: usize) -> Option<(f32, f32)> {
-        let (r, c) = (i / self.cols, i % self.cols);
-        let gx = self.axis(i, (r > 0).then(|| i - self.cols), (r + 1 < self.rows).then(|| i + self.cols))?;
-        let gy = self.axis(i, (c > 0).then(|| i - 1), (c + 1 < self.cols).then(|| i + 1))?;
-        Some((gx, gy))
-    }
-}
-
-/// Unit vector from (r, c) to its nearest reachable cell; zero when nothing is reachable.
-fn escape_direction(nearest: u32, g: &RasterGeometry, r: usize, c: usize) -> [f32; 2] {
-    if nearest == u32::MAX {
-        return [0.0, 0.0];
-    }
-    let (nr, nc) = (nearest as usize / g.cols, nearest as usize % g.cols);
-    let (dx, dy) = (nr as f32 - r as f32, nc as f32 - c as f32);
-    let norm = (dx * dx + dy * dy).sqrt();
-    if norm == 0.0 {
-        return [0.0, 0.0];
-    }
-    [dx / norm, dy / norm]
 }
 
 /// The stored `fields` row of a slot.

@@ -147,3 +147,24 @@ fn an_agent_just_off_the_mesh_takes_the_nearest_effective_cell() {
     let bev = bev_frame(&frame(), &vec![0u16; 224 * 224], &nav, &ctx, &mut BevScratch::default()).unwrap();
     assert_eq!((bev.agent_row, bev.agent_col), (2, g.k as u16));
 }
+
+#[test]
+fn a_ramp_is_free_only_where_its_height_is_within_tolerance() {
+    let ctx = context();
+    let g = ctx.geometry;
+    // A ramp ahead: y rises 0.5 m per metre of x_fwd (world -Z), so it leaves the 0.5 m
+    // tolerance at x_fwd = 1 m.
+    let mesh = NavMesh {
+        vertices: vec![[-10.0, 0.0, 0.0], [10.0, 0.0, 0.0], [10.0, 2.5, -5.0], [-10.0, 2.5, -5.0]],
+        triangles: vec![[0, 1, 2], [0, 2, 3]],
+    };
+    let nav = NavIndex::new(&mesh, 1.0);
+    let bev = bev_frame(&frame(), &vec![0u16; 224 * 224], &nav, &ctx, &mut BevScratch::default()).unwrap();
+    for r in 0..g.rows {
+        for c in 0..g.cols {
+            let (x, _) = g.center(r, c);
+            let free = bev.mask[g.idx(r, c)] & mask_bits::FREE != 0;
+            assert_eq!(free, x <= 1.0 + 1e-9, "cell ({r},{c}) at x_fwd {x:.2}");
+        }
+    }
+}
