@@ -253,12 +253,30 @@ fn first_true_near(lo: i64, hi: i64, guess: f64, pred: impl Fn(i64) -> bool) -> 
 /// increasing order, columns increasing within a row. See the module doc for the exact predicate.
 pub fn rasterize_triangle(v: [[f64; 2]; 3], rows: usize, cols: usize, mut f: impl FnMut(usize, usize, [f64; 3])) {
     let Some(tri) = Triangle::new(v) else { return };
+    for_each_row_interval(&tri, rows, cols, |r, row_terms, lo, hi| {
+        for c in lo..=hi {
+            if let Some(oriented) = tri.oriented_values(row_terms, c as f64) {
+                f(r, c, Triangle::barycentric(oriented));
+            }
+        }
+    });
+}
+
+/// The same cell set as [`rasterize_triangle`], as row spans: calls `f(r, c_lo, c_hi)` once per
+/// row with at least one covered centre, columns `c_lo..=c_hi` inclusive. For callers that need
+/// no barycentric weights (or evaluate a plane themselves), this skips the per-cell edge tests.
+pub fn triangle_row_spans(v: [[f64; 2]; 3], rows: usize, cols: usize, mut f: impl FnMut(usize, usize, usize)) {
+    let Some(tri) = Triangle::new(v) else { return };
+    for_each_row_interval(&tri, rows, cols, |r, _, lo, hi| f(r, lo, hi));
+}
+
+/// Calls `f(r, row_terms, c_lo, c_hi)` for every grid row with a non-empty covered interval.
+fn for_each_row_interval(tri: &Triangle, rows: usize, cols: usize, mut f: impl FnMut(usize, &[f64; 3], usize, usize)) {
     if rows == 0 || cols == 0 {
         return;
     }
     let (last_row, last_col) = ((rows - 1) as f64, (cols - 1) as f64);
-    let outside = tri.max_r < 0.0 || tri.min_r > last_row || tri.max_c < 0.0 || tri.min_c > last_col;
-    if outside {
+    if tri.max_r < 0.0 || tri.min_r > last_row || tri.max_c < 0.0 || tri.min_c > last_col {
         return;
     }
     // Clamped to the grid first, so the conversions cannot saturate.
@@ -270,35 +288,8 @@ pub fn rasterize_triangle(v: [[f64; 2]; 3], rows: usize, cols: usize, mut f: imp
         let rf = r as f64;
         let row_terms = tri.row_terms(rf);
         let (lo, hi) = tri.row_interval(rf, &row_terms, box_lo, box_hi);
-        for c in lo..=hi {
-            if let Some(oriented) = tri.oriented_values(&row_terms, c as f64) {
-                f(r, c as usize, Triangle::barycentric(oriented));
-            }
-        }
-    }
-}
-
-/// The same cell set as [`rasterize_triangle`], as row spans: calls `f(r, c_lo, c_hi)` once per
-/// row with at least one covered centre, columns `c_lo..=c_hi` inclusive. For callers that need
-/// no barycentric weights (or evaluate a plane themselves), this skips the per-cell edge tests.
-pub fn triangle_row_spans(v: [[f64; 2]; 3], rows: usize, cols: usize, mut f: impl FnMut(usize, usize, usize)) {
-    let Some(tri) = Triangle::new(v) else { return };
-    if rows == 0 || cols == 0 {
-        return;
-    }
-    let (last_row, last_col) = ((rows - 1) as f64, (cols - 1) as f64);
-    if tri.max_r < 0.0 || tri.min_r > last_row || tri.max_c < 0.0 || tri.min_c > last_col {
-        return;
-    }
-    let first_r = tri.min_r.max(0.0).ceil() as usize;
-    let last_r = tri.max_r.min(last_row).floor() as usize;
-    let box_lo = tri.min_c.max(0.0).ceil() as i64;
-    let box_hi = tri.max_c.min(last_col).floor() as i64;
-    for r in first_r..=last_r {
-        let rf = r as f64;
-        let (lo, hi) = tri.row_interval(rf, &tri.row_terms(rf), box_lo, box_hi);
         if lo <= hi {
-            f(r, lo as usize, hi as usize);
+            f(r, &row_terms, lo as usize, hi as usize);
         }
     }
 }

@@ -2,6 +2,36 @@
 
 use std::fmt;
 
+/// The mpcat40 categories an object-grounded instruction may name (SPEC 5.2): the default
+/// allow list of expansion, and what synthetic scenes furnish with.
+pub const OBJECT_ALLOW_LIST: [&str; 25] = [
+    "chair",
+    "table",
+    "bed",
+    "sofa",
+    "cabinet",
+    "sink",
+    "toilet",
+    "bathtub",
+    "shower",
+    "cushion",
+    "plant",
+    "mirror",
+    "shelving",
+    "chest_of_drawers",
+    "counter",
+    "stool",
+    "fireplace",
+    "tv_monitor",
+    "picture",
+    "towel",
+    "appliances",
+    "lighting",
+    "seating",
+    "railing",
+    "curtain",
+];
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Family {
     /// Slot 0: the human sub-instruction.

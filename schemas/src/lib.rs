@@ -8,7 +8,7 @@ pub mod geometry;
 pub mod parquet_io;
 pub mod tables;
 
-pub use family::{Family, Side};
+pub use family::{Family, Side, OBJECT_ALLOW_LIST};
 pub use geometry::RasterGeometry;
 pub use tables::*;
 

@@ -30,7 +30,7 @@ use std::collections::BTreeMap;
 
 use cofls_bundle::semantic::SceneSemantics;
 use cofls_bundle::ReasonCode;
-use cofls_schemas::{Family, FrameRow, RejectRow, Side, SlotRow};
+use cofls_schemas::{Family, FrameRow, RejectRow, Side, SlotRow, OBJECT_ALLOW_LIST};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Camera;
@@ -41,35 +41,6 @@ use crate::templates::{fill, object_display_name, phrases, region_display_name};
 
 pub const NAME: &str = "expand";
 pub const VERSION: u32 = 1;
-
-/// The mpcat40 categories an object-grounded instruction may name.
-pub const DEFAULT_ALLOW_LIST: [&str; 25] = [
-    "chair",
-    "table",
-    "bed",
-    "sofa",
-    "cabinet",
-    "sink",
-    "toilet",
-    "bathtub",
-    "shower",
-    "cushion",
-    "plant",
-    "mirror",
-    "shelving",
-    "chest_of_drawers",
-    "counter",
-    "stool",
-    "fireplace",
-    "tv_monitor",
-    "picture",
-    "towel",
-    "appliances",
-    "lighting",
-    "seating",
-    "railing",
-    "curtain",
-];
 
 /// Which template families may be sampled.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -172,7 +143,7 @@ impl Default for ExpandConfig {
             forward_distance_m: 2.0,
             terminal_probability: 0.005,
             navigable_height_tolerance_m: 0.5,
-            allow_list: DEFAULT_ALLOW_LIST.iter().map(|s| s.to_string()).collect(),
+            allow_list: OBJECT_ALLOW_LIST.iter().map(|s| s.to_string()).collect(),
             families: FamilySwitches::default(),
         }
     }

@@ -37,33 +37,7 @@ const MPCAT40_COLOURS: [(&str, u32); 28] = [
 ];
 
 /// The object categories downstream instruction expansion may name (SPEC section 5, stage 2).
-pub const ALLOWED_OBJECT_CATEGORIES: [&str; 25] = [
-    "chair",
-    "table",
-    "bed",
-    "sofa",
-    "cabinet",
-    "sink",
-    "toilet",
-    "bathtub",
-    "shower",
-    "cushion",
-    "plant",
-    "mirror",
-    "shelving",
-    "chest_of_drawers",
-    "counter",
-    "stool",
-    "fireplace",
-    "tv_monitor",
-    "picture",
-    "towel",
-    "appliances",
-    "lighting",
-    "seating",
-    "railing",
-    "curtain",
-];
+pub use cofls_schemas::OBJECT_ALLOW_LIST as ALLOWED_OBJECT_CATEGORIES;
 
 /// Matterport3D region names synthetic rooms get (some with "/" alternatives on purpose).
 pub const ROOM_NAMES: [&str; 8] =
