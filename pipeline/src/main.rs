@@ -210,7 +210,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
             for line in st.lines() {
                 println!("{line}");
             }
-            Ok(if st.all_fresh() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+            println!("{}", if st.all_fresh() { "everything is fresh" } else { "a build would recompute the stale shards above" });
+            Ok(ExitCode::SUCCESS)
         }
         Command::Verify { out } => {
             let v = verify::verify(&OutputLayout::new(&out))?;
