@@ -19,13 +19,18 @@
 //!   of several equidistant cells settles first is decided by the queue (LIFO within a bucket),
 //!   deterministically.
 //!
-//! Algorithm: the grid is copied into a layout with a one-cell blocked border, so the 8
-//! neighbours sit at fixed index offsets. Dial's algorithm runs on a circular array of buckets
-//! whose width is strictly below the smallest edge weight (see [`GridDijkstra`]'s `run_buckets`
-//! for why that is exact), with lazy deletion of stale entries; a cell's predecessor travels with
-//! its queue entry and is written when the cell settles. Cost ratios that would need too many
-//! buckets, or distances beyond the proven-exact key range, fall back to a binary heap over the
-//! same relaxation, which yields the same distances.
+//! Algorithm: [`GridDijkstra::prepare`] validates the grid and copies it, once for all the goals
+//! of a grid, into a layout with a one-cell blocked border, so the 8 neighbours sit at fixed
+//! index offsets; per cell it holds `[distance, cost / 2]`, where the distance also encodes
+//! passability (-inf blocked, +inf open) and, during a run, settlement (negated). Each
+//! [`GridDijkstra::run_from`] runs Dial's algorithm on a circular array of buckets whose width is
+//! strictly below the smallest edge weight (see [`GridDijkstra`]'s `run_buckets` for why that is
+//! exact), with LIFO buckets and lazy deletion of stale entries; the 8 relaxations of a settled
+//! cell are branch-free (their outcomes are close calls between nearly equal paths), and its
+//! improvements are queued once the bucket is done, in the same order; a cell's predecessor
+//! travels with its queue entry. Only the settled cells are written out and reset. Cost ratios
+//! that would need too many buckets, or distances beyond the proven-exact key range, fall back
+//! to a binary heap over the same relaxation, which yields the same distances.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -94,6 +99,8 @@ pub enum DijkstraError {
         index: usize,
         cost: f32,
     },
+    /// [`GridDijkstra::run_from`] without a successful [`GridDijkstra::prepare`].
+    NotPrepared,
 }
 
 impl std::fmt::Display for DijkstraError {
@@ -115,6 +122,7 @@ impl std::fmt::Display for DijkstraError {
             Self::InvalidCost { index, cost } => {
                 write!(f, "passable cell {index} has cost {cost}, not finite and >= 1")
             }
+            Self::NotPrepared => write!(f, "no grid prepared"),
         }
     }
 }
@@ -145,31 +153,7 @@ fn bucket_key(d: f32, inv_width: f64) -> u64 {
 /// far above the f64 key rounding (see [`GridDijkstra::run_buckets`]).
 const WIDTH_SHRINK: f64 = 1.0 + 1.0 / 256.0;
 
-/// Padded grid state: the grid plus a one-cell impassable border, so that the 8 neighbours of every
-/// interior cell are at fixed index offsets and need no row/column bounds tests.
-#[derive(Debug, Default, Clone)]
-struct PaddedGrid {
-    rows: usize,
-    cols: usize,
-    padded_cols: usize,
-    /// Tentative distance; `-inf` marks impassable and border cells, which makes the relaxation
-    /// test `nd < dist[v]` fail for them without a separate passability test.
-    dist: Vec<f32>,
-    /// Cost as given (also on impassable cells, where it is never used).
-    cost: Vec<f32>,
-    pred: Vec<u8>,
-    done: Vec<bool>,
-    /// Padded index -> grid index (`u32::MAX` on the border).
-    cell_of_padded: Vec<u32>,
-    /// Padded index offset of each move in [`STEPS`].
-    offsets: [isize; 8],
-    /// Step length of each move for the current `res_m`.
-    step_m: [f32; 8],
-    /// Passable cells of the current run.
-    open_cells: usize,
-}
-
-/// The error of the first passable cell with a cost below 1 or non-finite (slow path).
+/// The first passable cell with a cost below 1 or non-finite (slow path of the validation).
 fn first_invalid_cost(passable: &[bool], cost: &[f32]) -> DijkstraError {
     let index = passable.iter().zip(cost).position(|(&open, &c)| open && !(c >= 1.0 && c.is_finite())).unwrap_or(0);
     DijkstraError::InvalidCost { index, cost: cost.get(index).copied().unwrap_or(f32::NAN) }
@@ -188,286 +172,328 @@ struct CostSummary {
     open_cells: usize,
 }
 
-/// Fold one row into `summary`, branch-free on bit patterns (vectorises; float compares and
-/// selects on loaded flags would not). A separate function so that its slices cannot alias.
+/// Fold one row into `summary` and write its padded cells (`[distance, cost / 2]`, distance +inf,
+/// or -inf when blocked), branch-free on bit patterns (vectorises; float compares and selects on
+/// loaded flags would not). A separate function so that its slices cannot alias.
 #[inline(never)]
-fn summarize_costs(passable: &[bool], cost: &[f32], summary: &mut CostSummary) {
+fn load_row(passable: &[bool], cost: &[f32], out: &mut [[f32; 2]], summary: &mut CostSummary) {
     const VALID_SPAN: u32 = 0x7F80_0000 - ONE_BITS;
     let (mut max_bits, mut invalid, mut open) = (summary.max_bits, 0u32, 0u32);
-    for (&p, &c) in passable.iter().zip(cost) {
+    for ((&p, &c), o) in passable.iter().zip(cost).zip(out) {
         let bits = c.to_bits();
         let open_mask = u32::from(p).wrapping_neg();
         invalid |= u32::from(bits.wrapping_sub(ONE_BITS) >= VALID_SPAN) & open_mask;
         max_bits = max_bits.max(bits & open_mask);
         open = open.wrapping_add(u32::from(p));
+        // The sign bit of -inf cleared when passable.
+        *o = [f32::from_bits(f32::NEG_INFINITY.to_bits() & !(u32::from(p) << 31)), c * 0.5];
     }
     summary.max_bits = max_bits;
     summary.any_invalid |= invalid != 0;
     summary.open_cells += open as usize;
 }
 
-/// Initial distances (+inf when passable, -inf when blocked) and settled flags of one row.
-#[inline(never)]
-fn reset_row(passable: &[bool], dist: &mut [f32], done: &mut [bool]) {
-    for ((d, f), &p) in dist.iter_mut().zip(done.iter_mut()).zip(passable) {
-        *d = f32::from_bits(f32::NEG_INFINITY.to_bits() & !(u32::from(p) << 31));
-        *f = !p;
-    }
-}
-
 /// Predecessor code stored in the neighbour reached by move `k`: the opposite move.
 const BACK: [u8; 8] = [4, 5, 6, 7, 0, 1, 2, 3];
 
-impl PaddedGrid {
+/// Padded index offset of move `k` of [`STEPS`] for `padded_cols` columns, as a wrapping `usize`
+/// (a constant `k` folds into one address computation).
+#[inline(always)]
+fn move_offset(k: usize, padded_cols: usize) -> usize {
+    let (dr, dc) = STEPS[k];
+    let row = match dr {
+        1 => padded_cols,
+        -1 => padded_cols.wrapping_neg(),
+        _ => 0,
+    };
+    row.wrapping_add(dc as isize as usize)
+}
+
+/// A grid prepared for runs from several goals: the grid plus a one-cell blocked border, so that
+/// the 8 neighbours of every interior cell are at fixed index offsets (no row/column tests).
+#[derive(Debug, Default, Clone)]
+struct Prepared {
+    rows: usize,
+    cols: usize,
+    padded_cols: usize,
+    /// Per padded cell `[distance, cost / 2]`: one array, so a relaxation reads both from one
+    /// cache line, in a power-of-two sized buffer (indices are masked with `len - 1`, a no-op on
+    /// valid indices that lets the optimiser drop the bounds checks).
+    ///
+    /// Between runs the distance is +inf on passable cells and -inf on blocked and border cells
+    /// (and on the unused tail), which makes the relaxation test `nd < dist[v]` fail for them
+    /// without a passability test. During a run, settled cells hold their negated distance
+    /// (<= 0): the test fails for them too, and a popped entry of a settled cell is recognised by
+    /// the sign. The half cost folds the `* 0.5` of [`edge_weight`] into the table (exact, see
+    /// [`Prepared::half_costs_exact`]).
+    cells: Vec<[f32; 2]>,
+    /// Padded index -> grid index (`u32::MAX` on the border); same length as `cells`.
+    cell_of_padded: Vec<u32>,
+    /// Step length of each move for `res_m`.
+    step_m: [f32; 8],
+    res_m: f32,
+    max_cost: f32,
+    open_cells: usize,
+    /// `prepare` succeeded (and no later call failed half-way).
+    valid: bool,
+}
+
+impl Prepared {
     fn padded_index(&self, cell: usize) -> usize {
         (cell / self.cols + 1) * self.padded_cols + cell % self.cols + 1
     }
 
+    /// `step * (cost_u / 2 + cost_v / 2)` equals [`edge_weight`]'s `step * ((cost_u + cost_v) * 0.5)`
+    /// bit for bit as long as `cost_u + cost_v` does not overflow: halving is exact for normal
+    /// numbers (costs are >= 1), and rounding commutes with scaling by a power of two.
+    fn half_costs_exact(&self) -> bool {
+        self.max_cost <= f32::MAX / 2.0
+    }
+
     /// Rebuild the layout (border included) only when the shape changes.
     fn ensure_layout(&mut self, rows: usize, cols: usize) {
-        if self.rows == rows && self.cols == cols && !self.dist.is_empty() {
+        if self.rows == rows && self.cols == cols && !self.cells.is_empty() {
             return;
         }
         self.rows = rows;
         self.cols = cols;
         self.padded_cols = cols + 2;
-        let padded_cells = (rows + 2) * self.padded_cols;
-        self.dist.clear();
-        self.dist.resize(padded_cells, f32::NEG_INFINITY);
-        self.cost.clear();
-        self.cost.resize(padded_cells, 1.0);
-        self.pred.clear();
-        self.pred.resize(padded_cells, PRED_NONE);
-        self.done.clear();
-        self.done.resize(padded_cells, true);
+        let padded = ((rows + 2) * self.padded_cols).next_power_of_two();
+        self.cells.clear();
+        self.cells.resize(padded, [f32::NEG_INFINITY, 0.5]);
         self.cell_of_padded.clear();
-        self.cell_of_padded.resize(padded_cells, u32::MAX);
+        self.cell_of_padded.resize(padded, u32::MAX);
         for r in 0..rows {
             let base = (r + 1) * self.padded_cols + 1;
             for c in 0..cols {
                 self.cell_of_padded[base + c] = (r * cols + c) as u32;
             }
         }
-        let pc = self.padded_cols as isize;
-        for (k, &(dr, dc)) in STEPS.iter().enumerate() {
-            self.offsets[k] = isize::from(dr) * pc + isize::from(dc);
-        }
     }
 
-    /// Reset the interior for a run and validate costs. Returns bounds (min, max) on the passable
-    /// costs. Impassable cells keep their given cost, which never matters because their internal
-    /// distance `-inf` fails every relaxation test, whatever the candidate (even NaN).
-    fn load(&mut self, passable: &[bool], cost: &[f32], res_m: f32) -> Result<(f32, f32), DijkstraError> {
+    /// Validate and load the grid (the border and the unused tail stay blocked).
+    fn load(&mut self, passable: &[bool], cost: &[f32], res_m: f32) -> Result<(), DijkstraError> {
         let (rows, cols, pc) = (self.rows, self.cols, self.padded_cols);
         let mut summary = CostSummary { max_bits: ONE_BITS, any_invalid: false, open_cells: 0 };
         for r in 0..rows {
-            let src = r * cols..(r + 1) * cols;
             let dst = (r + 1) * pc + 1..(r + 1) * pc + 1 + cols;
-            let row_passable = &passable[src.clone()];
-            let row_cost = &cost[src];
-            summarize_costs(row_passable, row_cost, &mut summary);
-            reset_row(row_passable, &mut self.dist[dst.clone()], &mut self.done[dst.clone()]);
-            self.cost[dst.clone()].copy_from_slice(row_cost);
-            self.pred[dst].fill(PRED_NONE);
+            let src = r * cols..(r + 1) * cols;
+            load_row(&passable[src.clone()], &cost[src], &mut self.cells[dst], &mut summary);
         }
         if summary.any_invalid {
+            self.valid = false;
             return Err(first_invalid_cost(passable, cost));
         }
         for k in 0..8 {
             self.step_m[k] = step_length_m(res_m, step_is_diagonal(k));
         }
+        self.res_m = res_m;
+        self.max_cost = f32::from_bits(summary.max_bits);
         self.open_cells = summary.open_cells;
-        // 1 bounds every valid cost from below; a tighter minimum would only widen the buckets.
-        Ok((1.0, f32::from_bits(summary.max_bits)))
+        self.valid = true;
+        Ok(())
     }
 
-    /// The arrays as a [`GridView`] for one run.
-    fn view(&mut self) -> GridView<'_> {
-        GridView {
-            dist: &mut self.dist,
-            cost: &self.cost,
-            done: &mut self.done,
-            pred: &mut self.pred,
-            cell_of_padded: &self.cell_of_padded,
-            offsets: self.offsets,
-            step_m: self.step_m,
-        }
-    }
-
-    fn store(&self, dist: &mut [f32], pred: &mut [u8]) {
-        let (rows, cols, pc) = (self.rows, self.cols, self.padded_cols);
-        for r in 0..rows {
-            let src = (r + 1) * pc + 1..(r + 1) * pc + 1 + cols;
-            let dst = r * cols..(r + 1) * cols;
-            for (out, &d) in dist[dst.clone()].iter_mut().zip(&self.dist[src.clone()]) {
-                // Impassable cells hold -inf internally; distances are never -0.
-                *out = d.abs();
+    /// Back to the between-runs state after an aborted run: every finite distance (settled,
+    /// negated, or still queued) becomes +inf again.
+    fn reset_all(&mut self) {
+        for cell in self.cells.iter_mut() {
+            if cell[0].is_finite() {
+                cell[0] = f32::INFINITY;
             }
-            pred[dst].copy_from_slice(&self.pred[src]);
         }
     }
 }
 
-/// The padded grid's arrays of one bucket-queue run as plain slices and copied constants: the
-/// optimiser keeps their pointers and lengths in registers across the stores of the relaxation
-/// (through `&mut PaddedGrid` they are reloaded after every store, which might alias them).
-struct GridView<'a> {
-    dist: &'a mut [f32],
-    cost: &'a [f32],
-    done: &'a mut [bool],
-    pred: &'a mut [u8],
-    cell_of_padded: &'a [u32],
-    offsets: [isize; 8],
-    step_m: [f32; 8],
+/// The state of one bucket-path run: the padded cells, the geometry, and the settled cells (the
+/// outputs are written from them after the run, which keeps the hot loop's registers for the
+/// search).
+struct Run<'a> {
+    cells: &'a mut [[f32; 2]],
+    padded_cols: usize,
+    straight_m: f32,
+    diagonal_m: f32,
+    visited: &'a mut [Packed],
+    visited_len: usize,
 }
 
-impl GridView<'_> {
-    /// Relax the edge from `u` (distance `du`, cost `cu`) along move `k`. A branch-free variant
-    /// (min, queue entry always written and counted only when improved) measured slower.
-    #[inline(always)]
-    fn relax(&mut self, u: usize, du: f32, cu: f32, k: usize, queue: &mut impl Frontier) {
-        let v = u.wrapping_add_signed(self.offsets[k]);
-        let nd = du + weight_from_step_m(self.step_m[k], cu, self.cost[v]);
-        // Settled neighbours never pass: their distance is final, so nd >= dist[v]. Blocked and
-        // border cells hold -inf and never pass either.
-        if nd < self.dist[v] {
-            self.dist[v] = nd;
-            queue.push(v, nd, BACK[k]);
+impl<'a> Run<'a> {
+    fn new(g: &'a mut Prepared, visited: &'a mut [Packed]) -> Self {
+        Run { cells: &mut g.cells, padded_cols: g.padded_cols, straight_m: g.step_m[0], diagonal_m: g.step_m[1], visited, visited_len: 0 }
+    }
+
+    /// Settle the entries of `bucket` from its top until none is left or `pending` has fewer than
+    /// 8 free slots; returns the number of entries left and of improvements written to
+    /// `pending`. Not inlined, and working on locals: its loop gets the registers to itself.
+    #[inline(never)]
+    fn settle_bucket(&mut self, bucket: &[Packed], pending: &mut [Pending; PENDING_CAP]) -> (usize, usize) {
+        let cells = &mut *self.cells;
+        let visited = &mut *self.visited;
+        let (pc, straight_m, diagonal_m) = (self.padded_cols, self.straight_m, self.diagonal_m);
+        let Some(mask) = cells.len().checked_sub(1) else { return (0, 0) };
+        let mut visited_len = self.visited_len;
+        let mut offered = 0usize;
+        let mut remaining = bucket.len();
+        while remaining > 0 && offered <= PENDING_CAP - 8 {
+            remaining -= 1;
+            let entry = bucket[remaining];
+            let u = (entry & CELL_MASK) as usize;
+            let [du, hu] = cells[u & mask];
+            if du.is_sign_negative() {
+                // Already settled: a stale entry.
+                continue;
+            }
+            cells[u & mask][0] = -du;
+            // Every passable cell settles at most once: `visited` has room for all of them.
+            if let Some(slot) = visited.get_mut(visited_len) {
+                *slot = entry;
+            }
+            visited_len += 1;
+            // Branch-free relaxations (the improvement tests are close calls between nearly
+            // equal paths, which a predictor cannot learn): every neighbour's distance is
+            // rewritten (unchanged unless improved) and its offer written to `pending`, counted
+            // only when it improved. Settled neighbours (<= 0), blocked and border cells (-inf)
+            // never improve. (The index mask changes nothing: at least 8 slots are free.)
+            macro_rules! relax {
+                ($k:expr) => {
+                    let v = u.wrapping_add(move_offset($k, pc));
+                    let [dv, hv] = cells[v & mask];
+                    let step_m = if step_is_diagonal($k) { diagonal_m } else { straight_m };
+                    let nd = du + step_m * (hu + hv);
+                    let better = nd < dv;
+                    cells[v & mask][0] = if better { nd } else { dv };
+                    pending[offered & (PENDING_CAP - 1)] = Pending { entry: pack(v, u32::from(BACK[$k])), dist: nd };
+                    offered += usize::from(better);
+                };
+            }
+            relax!(0);
+            relax!(1);
+            relax!(2);
+            relax!(3);
+            relax!(4);
+            relax!(5);
+            relax!(6);
+            relax!(7);
         }
-    }
-
-    /// Settle `u` (its predecessor code comes with the queue entry, which is the one carrying its
-    /// final distance: the first of its entries to be popped) and relax its 8 neighbours, written
-    /// out so that each relaxation test is its own, better predicted, branch. Stale entries (`u`
-    /// already settled) do nothing.
-    #[inline(always)]
-    fn settle(&mut self, u: usize, pred_code: u8, settled: &mut Vec<u32>, queue: &mut impl Frontier) {
-        if self.done[u] {
-            return;
-        }
-        self.done[u] = true;
-        self.pred[u] = pred_code;
-        settled.push(self.cell_of_padded[u]);
-        let du = self.dist[u];
-        let cu = self.cost[u];
-        self.relax(u, du, cu, 0, queue);
-        self.relax(u, du, cu, 1, queue);
-        self.relax(u, du, cu, 2, queue);
-        self.relax(u, du, cu, 3, queue);
-        self.relax(u, du, cu, 4, queue);
-        self.relax(u, du, cu, 5, queue);
-        self.relax(u, du, cu, 6, queue);
-        self.relax(u, du, cu, 7, queue);
+        self.visited_len = visited_len;
+        (remaining, offered)
     }
 }
 
-/// Where improved cells go: the bucket queue, or the binary heap of the fallback path.
-trait Frontier {
-    /// Queue `cell` with tentative distance `d`, reached through predecessor code `pred_code`.
-    fn push(&mut self, cell: usize, d: f32, pred_code: u8);
-}
-
-/// The binary heap of the fallback path, ordered by (distance, cell): non-negative f32 bit
-/// patterns order like the values, so the key is exact.
-struct HeapFrontier<'a> {
-    heap: &'a mut BinaryHeap<Reverse<(u32, u32, u8)>>,
-}
-
-impl Frontier for HeapFrontier<'_> {
-    fn push(&mut self, cell: usize, d: f32, pred_code: u8) {
-        self.heap.push(Reverse((d.to_bits(), cell as u32, pred_code)));
-    }
-}
-
-/// One bucket-list entry: the queued padded cell, the next entry of its bucket, and the
-/// predecessor code the cell gets if this entry settles it.
-#[derive(Debug, Default, Clone, Copy)]
-struct QueueEntry {
-    cell: u32,
-    next: u32,
-    pred: u8,
-}
-
-/// Empty bucket / end of a bucket list.
-const NIL: u32 = u32::MAX;
-
-/// The bucket queue of one run, over [`GridDijkstra`]'s buffers: entries are appended to a
-/// pre-sized pool and linked into their bucket's singly linked list (LIFO), which costs fewer
-/// operations per push than a `Vec` per bucket.
-struct BucketQueue<'a> {
-    head: &'a mut [u32],
-    entries: &'a mut [QueueEntry],
-    /// Entries pushed so far (the pool prefix in use).
-    len: usize,
-    current_key: u64,
-    mask: u64,
+/// Bucket width and count of a run (see [`GridDijkstra::run_buckets`]).
+struct BucketPlan {
     inv_width: f64,
-    bucket_count: u64,
-    /// `KEY_LIMIT` (lowered by tests to exercise the restart).
-    key_limit: u64,
-    /// A pushed key left the range where the bucket queue is proven exact.
-    out_of_range: bool,
+    bucket_count: usize,
 }
 
-impl BucketQueue<'_> {
-    fn push_goal(&mut self, goal_p: usize) {
-        self.entries[0] = QueueEntry { cell: goal_p as u32, next: NIL, pred: PRED_NONE };
-        self.head[0] = 0;
-        self.len = 1;
+/// A queue entry: a padded cell in the low [`CELL_BITS`] bits and, above them, the predecessor
+/// code the cell gets if this entry settles it (the entry carrying its final distance: pushes
+/// only improve, so it is the last one pushed, and the first one popped); `PACKED_NONE` for the
+/// goal. One word per entry: one store per push.
+type Packed = u32;
+
+/// Padded cells of the bucket path fit this many bits (larger grids take the heap path).
+const CELL_BITS: u32 = 28;
+const CELL_MASK: u32 = (1 << CELL_BITS) - 1;
+/// Predecessor field of the goal's entry.
+const PACKED_NONE: u32 = 0xF;
+
+/// Entry of `cell` reached through move code `pred` (0..8, or `PACKED_NONE`).
+#[inline(always)]
+fn pack(cell: usize, pred: u32) -> Packed {
+    cell as u32 | (pred << CELL_BITS)
+}
+
+/// The bucket ring: `count` stacks of equal capacity `1 << cap_shift` in one array (a push is a
+/// store and a length update), grown before a flush could overflow one. Grown, never shrunk
+/// (while the bucket count stays).
+#[derive(Debug, Default, Clone)]
+struct Ring {
+    data: Vec<Packed>,
+    lens: Vec<usize>,
+    cap_shift: u32,
+}
+
+impl Ring {
+    /// Empty ring of `count` (a power of two) buckets.
+    fn reset(&mut self, count: usize) {
+        self.cap_shift = self.cap_shift.max(4);
+        self.lens.clear();
+        self.lens.resize(count, 0);
+        let len = count << self.cap_shift;
+        if self.data.len() != len {
+            self.data.clear();
+            self.data.resize(len, 0);
+        }
     }
 
+    /// Make every bucket hold at least `entries` entries (doubling the capacity as needed).
     #[inline(always)]
-    fn pop(&mut self, slot: usize) -> Option<(usize, u8)> {
-        let entry = self.head[slot];
-        if entry == NIL {
-            return None;
+    fn fit(&mut self, entries: usize) {
+        if entries >> self.cap_shift != 0 {
+            self.grow(entries);
         }
-        let QueueEntry { cell, next, pred } = self.entries[entry as usize];
-        self.head[slot] = next;
-        Some((cell as usize, pred))
+    }
+
+    #[cold]
+    fn grow(&mut self, entries: usize) {
+        let old = self.cap_shift;
+        let shift = (entries + 1).next_power_of_two().trailing_zeros();
+        let mut data = vec![0; self.lens.len() << shift];
+        for (slot, &len) in self.lens.iter().enumerate() {
+            data[slot << shift..(slot << shift) + len].copy_from_slice(&self.data[slot << old..(slot << old) + len]);
+        }
+        self.data = data;
+        self.cap_shift = shift;
     }
 }
 
-impl Frontier for BucketQueue<'_> {
-    /// Link `cell` with distance `d` into its bucket.
-    #[inline(always)]
-    fn push(&mut self, cell: usize, d: f32, pred_code: u8) {
-        let key = bucket_key(d, self.inv_width);
-        // `key >= current_key` holds (d >= the settling distance); wrapping makes a violation huge.
-        if key.wrapping_sub(self.current_key) >= self.bucket_count || key >= self.key_limit {
-            self.out_of_range = true;
-            return;
-        }
-        let slot = (key & self.mask) as usize;
-        let entry = self.len;
-        self.entries[entry] = QueueEntry { cell: cell as u32, next: self.head[slot], pred: pred_code };
-        self.head[slot] = entry as u32;
-        self.len = entry.wrapping_add(1);
-    }
+/// Capacity of the buffer of improvements (a power of two; it is flushed into the buckets when
+/// fewer than 8 slots are left). Small in tests, so that they exercise the early flushes.
+#[cfg(not(test))]
+const PENDING_CAP: usize = 1024;
+#[cfg(test)]
+const PENDING_CAP: usize = 32;
+
+/// An improvement found while settling a bucket: its entry and distance.
+#[derive(Debug, Default, Clone, Copy)]
+struct Pending {
+    entry: Packed,
+    dist: f32,
 }
 
 /// Reusable buffers of the grid Dijkstra (no allocation once warmed up for a size).
 ///
-/// Measured speed: dev profile (opt-level 3) on the 2-core Xeon build VM, shared with other jobs;
-/// temporary example binary (since deleted) taking the minimum over 300 batches, each running 8
-/// different maps, so that the branch predictor cannot memorise one input. Maps: random-walk
-/// carved corridors, 26 % passable in one component, costs uniform in [1, 6], `res_m` 0.1, random
-/// goal. Per settled cell, including the O(cells) setup and copy-out (~16 us at 101x201):
-/// - 51x101: ~30 ns (~40 us per run, 1341 settled cells);
-/// - 101x201: ~32 ns (~170 us per run, 5279 settled cells); fully passable 101x201: ~30 ns.
+/// Use [`GridDijkstra::prepare`] once per grid and [`GridDijkstra::run_from`] per goal (the
+/// validation and the padded copy of the grid are then paid once), or [`GridDijkstra::run`] for
+/// both at once.
 ///
-/// That is above the ~25 ns target. A large share is mispredicted `nd < dist[v]` branches;
-/// branch-free relaxation variants (min plus masked queue pushes) measured slower, as did an early
-/// exit on settled neighbours.
-#[derive(Debug, Default, Clone)]
+/// Measured speed: release profile on the 2-core Xeon VM shared with other jobs (its speed drifts
+/// by 10 % over minutes, so compare figures from one session); `examples/kernel_bench.rs`
+/// (minimum over rounds that each cycle through 8 sector maps of the product's shape, ~25 %
+/// passable, the geodesic stage's cost map, 4 random goals each) and callgrind instructions.
+/// Per settled cell, per-run setup included, `prepare` once per 4 goals (the product's pattern) /
+/// [`GridDijkstra::run`] every time:
+/// - 51x101 (~1210 settled cells per run): 17.9 / 19.3 ns, 267 / 298 instructions (the previous
+///   kernel, same session: 33.9 ns, 276 instructions);
+/// - 101x201 (~4670 settled cells): 18.2 / 19.9 ns, 264 / 295 instructions (before: 34.4 ns,
+///   269 instructions).
+///
+/// The instruction count barely moved: the gain is mispredictions (callgrind's branch simulation:
+/// ~2700 per run at 51x101 before, ~770 now, mostly stale entries and bucket ends). The 16 ns
+/// target is not reached: the 8 relaxations cost ~155 instructions per settled cell, and its
+/// pop, output, and the queueing of ~1.3 improvements ~100 more.
+#[derive(Debug, Clone)]
 pub struct GridDijkstra {
-    grid: PaddedGrid,
-    /// Circular array of buckets: head entry of each bucket's list in the entry pool (`NIL` when
-    /// empty). Lazy deletion: stale entries are skipped when popped.
-    bucket_head: Vec<u32>,
-    /// Entry pool of the bucket lists.
-    entries: Vec<QueueEntry>,
+    grid: Prepared,
+    /// Circular array of buckets, each a LIFO stack of entries; lazy deletion: stale entries are
+    /// skipped when popped.
+    ring: Ring,
+    /// Improvements found while settling the current bucket (see `run_buckets`).
+    pending: Box<[Pending; PENDING_CAP]>,
     heap: BinaryHeap<Reverse<(u32, u32, u8)>>,
+    /// Settled cells of the current run (as their settling entries).
+    visited: Vec<Packed>,
     #[cfg(test)]
     force_heap: bool,
     #[cfg(test)]
@@ -475,6 +501,29 @@ pub struct GridDijkstra {
     /// Runs that used the heap path.
     #[cfg(test)]
     heap_runs: usize,
+    /// Flushes of `pending` before the bucket being settled was done.
+    #[cfg(test)]
+    early_flushes: usize,
+}
+
+impl Default for GridDijkstra {
+    fn default() -> Self {
+        Self {
+            grid: Prepared::default(),
+            ring: Ring::default(),
+            pending: Box::new([Pending::default(); PENDING_CAP]),
+            heap: BinaryHeap::new(),
+            visited: Vec::new(),
+            #[cfg(test)]
+            force_heap: false,
+            #[cfg(test)]
+            key_limit_override: None,
+            #[cfg(test)]
+            heap_runs: 0,
+            #[cfg(test)]
+            early_flushes: 0,
+        }
+    }
 }
 
 impl GridDijkstra {
@@ -482,7 +531,8 @@ impl GridDijkstra {
         Self::default()
     }
 
-    /// Single-source shortest paths from `goal` (see the module doc for the contract).
+    /// Single-source shortest paths from `goal` (see the module doc for the contract): the same
+    /// as [`GridDijkstra::prepare`] followed by [`GridDijkstra::run_from`].
     ///
     /// `passable`, `cost`, `dist` and `pred` have `rows * cols` cells; `settled` is cleared and
     /// refilled. Errors (outputs untouched): wrong lengths, goal out of range or impassable,
@@ -500,6 +550,7 @@ impl GridDijkstra {
         pred: &mut [u8],
         settled: &mut Vec<u32>,
     ) -> Result<(), DijkstraError> {
+        // The checks of `run_from` first, so that errors keep their precedence.
         let cells = rows.checked_mul(cols).filter(|&n| n <= u32::MAX as usize).ok_or(DijkstraError::GridTooLarge { rows, cols })?;
         if [passable.len(), cost.len(), dist.len(), pred.len()].iter().any(|&len| len != cells) {
             return Err(DijkstraError::LengthMismatch { cells });
@@ -510,25 +561,82 @@ impl GridDijkstra {
         if !passable[goal] {
             return Err(DijkstraError::GoalImpassable { goal });
         }
+        self.prepare(passable, cost, rows, cols, res_m)?;
+        self.run_from(goal, dist, pred, settled)
+    }
+
+    /// Validate and load a grid for [`GridDijkstra::run_from`] (see the module doc for the
+    /// contract). Errors: wrong lengths, `res_m` not positive and finite, a passable cost below 1
+    /// or non-finite; after an error, `run_from` refuses to run until a `prepare` succeeds.
+    pub fn prepare(&mut self, passable: &[bool], cost: &[f32], rows: usize, cols: usize, res_m: f32) -> Result<(), DijkstraError> {
+        self.grid.valid = false;
+        let cells = rows.checked_mul(cols).filter(|&n| n <= u32::MAX as usize).ok_or(DijkstraError::GridTooLarge { rows, cols })?;
+        if passable.len() != cells || cost.len() != cells {
+            return Err(DijkstraError::LengthMismatch { cells });
+        }
         if !(res_m > 0.0 && res_m.is_finite()) {
             return Err(DijkstraError::InvalidResolution { res_m });
         }
         self.grid.ensure_layout(rows, cols);
-        let (min_cost, max_cost) = self.grid.load(passable, cost, res_m)?;
-        let goal_p = self.grid.padded_index(goal);
-        settled.clear();
-        let completed = match self.bucket_plan(res_m, min_cost, max_cost) {
-            Some((inv_width, bucket_count)) => self.run_buckets(goal_p, inv_width, bucket_count, settled),
-            None => false,
-        };
-        if !completed {
-            // Cost ratio too large for the bucket array, or keys out of the proven-exact range:
-            // restart on the binary heap, which gives the same distances.
-            self.grid.load(passable, cost, res_m)?;
-            settled.clear();
-            self.run_heap(goal_p, settled);
+        self.grid.load(passable, cost, res_m)
+    }
+
+    /// Shortest paths from `goal` over the grid of the last successful
+    /// [`GridDijkstra::prepare`]. `dist` and `pred` have `rows * cols` cells; `settled` is
+    /// cleared and refilled. Errors (outputs untouched): no prepared grid, wrong lengths, goal
+    /// out of range or impassable.
+    pub fn run_from(&mut self, goal: usize, dist: &mut [f32], pred: &mut [u8], settled: &mut Vec<u32>) -> Result<(), DijkstraError> {
+        if !self.grid.valid {
+            return Err(DijkstraError::NotPrepared);
         }
-        self.grid.store(dist, pred);
+        let cells = self.grid.rows * self.grid.cols;
+        if dist.len() != cells || pred.len() != cells {
+            return Err(DijkstraError::LengthMismatch { cells });
+        }
+        if goal >= cells {
+            return Err(DijkstraError::GoalOutOfRange { goal, cells });
+        }
+        let goal_p = self.grid.padded_index(goal);
+        if self.grid.cells[goal_p][0] != f32::INFINITY {
+            return Err(DijkstraError::GoalImpassable { goal });
+        }
+        if self.visited.len() < self.grid.open_cells {
+            self.visited.resize(self.grid.open_cells, 0);
+        }
+        let visited = match self.bucket_plan() {
+            Some(plan) => self.run_buckets(goal_p, &plan),
+            None => None,
+        };
+        dist.fill(f32::INFINITY);
+        pred.fill(PRED_NONE);
+        settled.clear();
+        let Some(visited) = visited else {
+            // Cost ratio too large for the bucket array, or keys out of the proven-exact range:
+            // start again on the binary heap, which gives the same distances.
+            self.grid.reset_all();
+            self.run_heap(goal_p, dist, pred, settled);
+            self.grid.reset_all();
+            return Ok(());
+        };
+        // Outputs from the settled cells, which also go back to +inf (no other cell was touched).
+        settled.resize(visited, 0);
+        let g = &mut self.grid;
+        let n = g.cells.len();
+        let (g_cells, cell_of) = (&mut g.cells[..], &g.cell_of_padded[..n]);
+        let Some(mask) = n.checked_sub(1) else { return Ok(()) };
+        // Output code of each packed predecessor field.
+        let codes: [u8; 16] = std::array::from_fn(|f| if f as u32 == PACKED_NONE { PRED_NONE } else { f as u8 });
+        for (&visit, out) in self.visited[..visited].iter().zip(settled.iter_mut()) {
+            let (u, code) = ((visit & CELL_MASK) as usize, codes[(visit >> CELL_BITS) as usize & 15]);
+            let i = u & mask;
+            let cell = cell_of[i];
+            if let (Some(d), Some(p)) = (dist.get_mut(cell as usize), pred.get_mut(cell as usize)) {
+                *d = -g_cells[i][0];
+                *p = code;
+            }
+            g_cells[i][0] = f32::INFINITY;
+            *out = cell;
+        }
         Ok(())
     }
 
@@ -540,27 +648,33 @@ impl GridDijkstra {
         KEY_LIMIT
     }
 
-    /// `(1 / bucket width, bucket count)` for the bucket queue, or None to use the heap.
-    fn bucket_plan(&self, res_m: f32, min_cost: f32, max_cost: f32) -> Option<(f64, usize)> {
+    /// Bucket width and count for the bucket queue, or None to use the heap.
+    fn bucket_plan(&self) -> Option<BucketPlan> {
         #[cfg(test)]
         if self.force_heap {
             return None;
         }
+        if !self.grid.half_costs_exact() {
+            return None;
+        }
+        let res_m = self.grid.res_m;
         // Every edge weight is >= min_weight and <= max_weight: edge_weight is monotone in the
-        // costs and the diagonal step is never shorter than the straight one, even rounded.
-        let min_weight = f64::from(edge_weight(res_m, false, min_cost, min_cost));
-        let max_weight = f64::from(edge_weight(res_m, true, max_cost, max_cost));
+        // costs and the diagonal step is never shorter than the straight one, even rounded; 1
+        // bounds every valid cost from below (a tighter minimum would only widen the buckets).
+        let min_weight = f64::from(edge_weight(res_m, false, 1.0, 1.0));
+        let max_weight = f64::from(edge_weight(res_m, true, self.grid.max_cost, self.grid.max_cost));
         let inv_width = WIDTH_SHRINK / min_weight;
         let span = (max_weight * inv_width).ceil();
         if !(span.is_finite() && span + 2.0 <= MAX_BUCKETS as f64) {
             return None;
         }
-        Some((inv_width, (span as usize + 2).next_power_of_two()))
+        Some(BucketPlan { inv_width, bucket_count: (span as usize + 2).next_power_of_two() })
     }
 
     /// Dial's algorithm on a circular array of `bucket_count` (a power of two) buckets, bucket key
-    /// [`bucket_key`] = `d * inv_width` rounded to nearest. Returns false (state to be discarded)
-    /// if a key leaves the range in which the exactness argument below holds.
+    /// [`bucket_key`] = `d * inv_width` rounded to nearest. Returns the number of settled cells,
+    /// or None (state to be discarded) if a key leaves the range in which the exactness argument
+    /// below holds.
     ///
     /// Why it is exact. Let W = 1 / inv_width = min_weight / (1 + 2^-8). The key is monotone in d,
     /// and with keys below 2^40 the f64 roundings shift `d * inv_width` by at most 2^-11 buckets,
@@ -574,59 +688,110 @@ impl GridDijkstra {
     /// in a binary-heap Dijkstra. Labels pushed from bucket k have keys >= k (nd >= d_u), and while
     /// d / W < 2^20 they are below k + ceil(max_weight / W) + 2 <= k + bucket_count, so the circular
     /// array never aliases two live keys; larger keys are checked and trigger the heap restart.
-    fn run_buckets(&mut self, goal_p: usize, inv_width: f64, bucket_count: usize, settled: &mut Vec<u32>) -> bool {
-        // Every settle pushes at most 8 entries, so this many always suffice; grown, never shrunk.
-        let entries = 8 * self.grid.open_cells + 9;
-        if self.entries.len() < entries {
-            self.entries.resize(entries, QueueEntry::default());
-        }
-        self.bucket_head.clear();
-        self.bucket_head.resize(bucket_count, NIL);
+    ///
+    /// Settle order: buckets by key, LIFO within a bucket.
+    fn run_buckets(&mut self, goal_p: usize, plan: &BucketPlan) -> Option<usize> {
+        let bucket_count = plan.bucket_count;
         let key_limit = self.key_limit();
-        let mut view = self.grid.view();
-        let mut queue = BucketQueue {
-            head: &mut self.bucket_head,
-            entries: &mut self.entries,
-            len: 0,
-            current_key: 0,
-            mask: bucket_count as u64 - 1,
-            inv_width,
-            bucket_count: bucket_count as u64,
-            key_limit,
-            out_of_range: false,
-        };
-        view.dist[goal_p] = 0.0;
-        queue.push_goal(goal_p);
-        let mut popped = 0usize;
+        if self.grid.cells.len() > CELL_MASK as usize {
+            return None;
+        }
+        let ring = &mut self.ring;
+        ring.reset(bucket_count);
+        let pending = &mut *self.pending;
+        let inv_width = plan.inv_width;
+        let g = &mut self.grid;
+        g.cells[goal_p][0] = 0.0;
+        let mut run = Run::new(g, &mut self.visited);
+        ring.data[0] = pack(goal_p, PACKED_NONE);
+        ring.lens[0] = 1;
+        // Entries in the ring (the current bucket included).
+        let mut queued = 1usize;
+        let mut current_key = 0u64;
         loop {
-            let slot = (queue.current_key & queue.mask) as usize;
-            while let Some((u, pred_code)) = queue.pop(slot) {
-                popped += 1;
-                view.settle(u, pred_code, settled, &mut queue);
-                if queue.out_of_range {
-                    return false;
+            // Keys this far above the current one (or more) leave the ring or the exact range.
+            let key_span = (bucket_count as u64).min(key_limit.saturating_sub(current_key));
+            let slot = current_key as usize & (bucket_count - 1);
+            // Settle the current bucket, popping from its top (LIFO); improvements go to
+            // `pending` first and into their buckets when it is done or `pending` nearly full:
+            // they never belong to it (see above), and queueing them in the order found gives
+            // every bucket the same contents and order as pushing them at once.
+            let mut remaining = ring.lens[slot];
+            loop {
+                let base = slot << ring.cap_shift;
+                let (rest, offered) = run.settle_bucket(&ring.data[base..base + remaining], pending);
+                remaining = rest;
+                // No bucket can overflow: it holds at most the queued entries plus these.
+                ring.fit(queued + offered);
+                let (shift, data, lens) = (ring.cap_shift, &mut ring.data[..], &mut ring.lens[..]);
+                let (Some(data_mask), Some(lens_mask)) = (data.len().checked_sub(1), lens.len().checked_sub(1)) else { return None };
+                for p in &pending[..offered] {
+                    let key = bucket_key(p.dist, inv_width);
+                    // `key >= current_key` holds (nd >= the settling distance); wrapping makes a
+                    // violation huge.
+                    if key.wrapping_sub(current_key) >= key_span {
+                        return None;
+                    }
+                    let s = key as usize & lens_mask;
+                    let len = lens[s];
+                    data[((s << shift) | len) & data_mask] = p.entry;
+                    lens[s] = len + 1;
+                }
+                queued += offered;
+                if remaining == 0 {
+                    break;
+                }
+                #[cfg(test)]
+                {
+                    self.early_flushes += 1;
                 }
             }
-            if popped == queue.len {
-                return true;
+            queued -= ring.lens[slot];
+            ring.lens[slot] = 0;
+            if queued == 0 {
+                return Some(run.visited_len);
             }
-            queue.current_key = queue.current_key.wrapping_add(1);
+            current_key = current_key.wrapping_add(1);
         }
     }
 
-    /// Textbook lazy-deletion binary-heap Dijkstra over the same padded grid and relaxation.
-    fn run_heap(&mut self, goal_p: usize, settled: &mut Vec<u32>) {
+    /// Textbook lazy-deletion binary-heap Dijkstra over the same padded grid, ordered by
+    /// (distance, padded cell, code): non-negative f32 bit patterns order like the values. Writes
+    /// the outputs as it settles (`dist` and `pred` filled beforehand); the caller resets the grid.
+    fn run_heap(&mut self, goal_p: usize, dist: &mut [f32], pred: &mut [u8], settled: &mut Vec<u32>) {
         #[cfg(test)]
         {
             self.heap_runs += 1;
         }
-        let mut frontier = HeapFrontier { heap: &mut self.heap };
-        frontier.heap.clear();
-        let mut view = self.grid.view();
-        view.dist[goal_p] = 0.0;
-        frontier.push(goal_p, 0.0, PRED_NONE);
-        while let Some(Reverse((_, u, pred_code))) = frontier.heap.pop() {
-            view.settle(u as usize, pred_code, settled, &mut frontier);
+        let heap = &mut self.heap;
+        heap.clear();
+        let g = &mut self.grid;
+        let (cells, cell_of, pc) = (&mut g.cells, &g.cell_of_padded, g.padded_cols);
+        cells[goal_p][0] = 0.0;
+        heap.push(Reverse((0, goal_p as u32, PRED_NONE)));
+        while let Some(Reverse((_, u, code))) = heap.pop() {
+            let u = u as usize;
+            let [du, hu] = cells[u];
+            if du.is_sign_negative() {
+                continue;
+            }
+            cells[u][0] = -du;
+            let cell = cell_of[u] as usize;
+            dist[cell] = du;
+            pred[cell] = code;
+            settled.push(cell as u32);
+            for (k, (&step_m, &back)) in g.step_m.iter().zip(&BACK).enumerate() {
+                let v = u.wrapping_add(move_offset(k, pc));
+                let [dv, hv] = cells[v];
+                // The exact edge_weight formula from the doubled half costs (doubling a half cost
+                // gives the cost back), since huge costs may overflow the half-cost sum.
+                let nd = du + weight_from_step_m(step_m, hu * 2.0, hv * 2.0);
+                // Settled neighbours (<= 0), blocked and border cells (-inf) never pass.
+                if nd < dv {
+                    cells[v][0] = nd;
+                    heap.push(Reverse((nd.to_bits(), v as u32, back)));
+                }
+            }
         }
     }
 }
@@ -645,7 +810,9 @@ pub fn tree_path_lengths(pred: &[u8], settled: &[u32], rows: usize, cols: usize,
     assert_eq!(pred.len(), cells, "pred length");
     assert_eq!(out.len(), cells, "out length");
     out.fill(f32::INFINITY);
-    let row_stride = cols as isize;
+    // Per code (the low 3 bits): index offset of the predecessor and step length.
+    let offsets = STEPS.map(|(dr, dc)| isize::from(dr) * cols as isize + isize::from(dc));
+    let steps: [f32; 8] = std::array::from_fn(|k| if step_is_diagonal(k) { std::f32::consts::SQRT_2 } else { 1.0 });
     for &cell in settled {
         let i = cell as usize;
         let Some(&code) = pred.get(i) else { continue };
@@ -653,15 +820,14 @@ pub fn tree_path_lengths(pred: &[u8], settled: &[u32], rows: usize, cols: usize,
             0.0
         } else {
             let k = usize::from(code & 7);
-            let (dr, dc) = STEPS[k];
-            let offset = isize::from(dr) * row_stride + isize::from(dc);
-            let step = if step_is_diagonal(k) { std::f32::consts::SQRT_2 } else { 1.0 };
-            match i.checked_add_signed(offset).and_then(|p| out.get(p)) {
-                Some(&before) => before + step,
+            match i.checked_add_signed(offsets[k]).and_then(|p| out.get(p)) {
+                Some(&before) => before + steps[k],
                 None => f32::INFINITY,
             }
         };
-        out[i] = length;
+        if let Some(o) = out.get_mut(i) {
+            *o = length;
+        }
     }
 }
 
@@ -969,6 +1135,66 @@ mod tests {
             assert!(matches!(err, Err(DijkstraError::InvalidCost { index: 3, .. })), "{bad}");
         }
         assert_eq!(run(&mut d, &cost[..3], 0, 0.1), Err(DijkstraError::LengthMismatch { cells: 4 }));
+    }
+
+    /// `prepare` once and `run_from` per goal gives `run`'s outputs exactly, also after other
+    /// grids were prepared in between.
+    #[test]
+    fn prepared_runs_match_run() {
+        let mut rng = SplitMix64::new(0xD7);
+        let mut prepared = GridDijkstra::new();
+        let mut single = GridDijkstra::new();
+        for &(rows, cols) in &[(30, 40), (7, 3), (30, 40), (51, 101)] {
+            let case = random_case(&mut rng, rows, cols, 0.6);
+            assert_eq!(prepared.prepare(&case.passable, &case.cost, rows, cols, case.res_m), Ok(()));
+            let open: Vec<usize> = (0..rows * cols).filter(|&i| case.passable[i]).collect();
+            for _ in 0..4 {
+                let goal = open[rng.below(open.len())];
+                let n = rows * cols;
+                let (mut d1, mut p1, mut s1) = (vec![0.0f32; n], vec![0u8; n], vec![9]);
+                let (mut d2, mut p2, mut s2) = (vec![1.0f32; n], vec![1u8; n], Vec::new());
+                assert_eq!(prepared.run_from(goal, &mut d1, &mut p1, &mut s1), Ok(()));
+                let r = single.run(&case.passable, &case.cost, rows, cols, case.res_m, goal, &mut d2, &mut p2, &mut s2);
+                assert_eq!(r, Ok(()));
+                assert!(d1.iter().zip(&d2).all(|(a, b)| a.to_bits() == b.to_bits()));
+                assert_eq!((p1, s1), (p2, s2));
+            }
+        }
+    }
+
+    #[test]
+    fn run_from_errors() {
+        let mut d = GridDijkstra::new();
+        let (mut dist, mut pred, mut settled) = ([5.0f32; 4], [9u8; 4], vec![3u32]);
+        assert_eq!(d.run_from(0, &mut dist, &mut pred, &mut settled), Err(DijkstraError::NotPrepared));
+        let passable = [true, true, false, true];
+        assert_eq!(d.prepare(&passable, &[1.0, 2.0, 0.0, 3.0], 2, 2, 0.1), Ok(()));
+        assert_eq!(d.run_from(2, &mut dist, &mut pred, &mut settled), Err(DijkstraError::GoalImpassable { goal: 2 }));
+        assert_eq!(d.run_from(4, &mut dist, &mut pred, &mut settled), Err(DijkstraError::GoalOutOfRange { goal: 4, cells: 4 }));
+        assert_eq!(d.run_from(0, &mut dist[..3], &mut pred, &mut settled), Err(DijkstraError::LengthMismatch { cells: 4 }));
+        assert_eq!((dist, pred, settled.clone()), ([5.0; 4], [9; 4], vec![3]));
+        // A failed prepare leaves no grid behind.
+        assert!(matches!(d.prepare(&passable, &[1.0, 0.5, 0.0, 3.0], 2, 2, 0.1), Err(DijkstraError::InvalidCost { index: 1, .. })));
+        assert_eq!(d.run_from(0, &mut dist, &mut pred, &mut settled), Err(DijkstraError::NotPrepared));
+        assert_eq!(d.prepare(&passable, &[1.0, 2.0], 2, 2, 0.1), Err(DijkstraError::LengthMismatch { cells: 4 }));
+        assert_eq!(d.run_from(0, &mut dist, &mut pred, &mut settled), Err(DijkstraError::NotPrepared));
+        assert_eq!(d.prepare(&passable, &[1.0; 4], 2, 2, -1.0), Err(DijkstraError::InvalidResolution { res_m: -1.0 }));
+        assert_eq!((dist, pred, settled), ([5.0; 4], [9; 4], vec![3]));
+    }
+
+    /// Wide wavefronts: buckets holding more offers than the buffer of improvements (flushed
+    /// before the bucket is done; the buffer is small in tests) and bucket stacks that have to
+    /// grow.
+    #[test]
+    fn wide_open_grid_matches_heap_and_bellman_ford() {
+        let (rows, cols) = (120, 150);
+        let n = rows * cols;
+        let mut dijkstra = GridDijkstra::new();
+        for cost in [vec![1.0f32; n], (0..n).map(|i| if i % 7 == 0 { 2.0 } else { 1.0 }).collect()] {
+            let case = Case { rows, cols, passable: vec![true; n], cost, res_m: 0.1, goal: n / 2 + cols / 3 };
+            check_case(&mut dijkstra, &case);
+        }
+        assert!(dijkstra.early_flushes > 0, "the buffer of improvements never filled up");
     }
 
     #[test]

@@ -12,182 +12,378 @@
 //!   `nearest` picks the one with the smallest column, and among those the smallest row. In other
 //!   words the chosen site minimises the key `(squared distance, site column, site row)`.
 //!
-//! Algorithm: two separable passes. Pass 1 runs down and up every column (row by row, so it walks
-//! memory contiguously and vectorises) and records, per cell, the row of the nearest site in the
-//! cell's own column (ties to the upper one). Pass 2 runs along every row and takes, per cell, the
-//! lower envelope of the parabolas `h(c') + (c - c')^2` over the columns `c'` that hold a site,
-//! where `h(c')` is the squared vertical distance found in pass 1 (the Felzenszwalb-Huttenlocher
-//! envelope, with exact rational breakpoints compared by integer cross-multiplication instead of
-//! floats, ties to the smaller column). Speed comes from keeping unpredictable branches out of
-//! the per-cell work: a branch-free pre-filter drops parabolas that provably never win (most of the
-//! stack pops), and each column's owner comes from a histogram of integer start columns and a
-//! prefix sum instead of a data-dependent scan.
+//! Algorithm (Meijster-style, two separable passes):
+//! - Pass 1, per column: the distance to the nearest site above and below in the cell's own
+//!   column (ties to the upper one), from an upward sweep stored per cell and a downward sweep
+//!   fused with pass 2. Both run row by row over all columns at once with branch-free saturating
+//!   arithmetic, so they vectorise: bytes for grids of fewer than 256 rows (16 columns per SSE2
+//!   instruction), 16-bit or 32-bit lanes for taller ones.
+//! - Pass 2, per row (top-down): the lower envelope of the parabolas `h(c) + (x - c)^2` over the
+//!   columns `c` that hold a site (`h` = squared vertical distance from pass 1), built with
+//!   Meijster's integer test (a newcomer pops the top parabola when it is strictly better at the
+//!   top's first owned column; ties stay with the smaller column) and integer starts
+//!   `floor(num / den) + 1`, the division done exactly as a multiplication by a precomputed
+//!   reciprocal. Candidates come from bit masks of the row (a `trailing_zeros` walk) and leave
+//!   out two kinds of parabolas that provably own no column but possibly their own site: run
+//!   interiors (sites whose row neighbours are sites) and parabolas dominated by a pair of nearby
+//!   columns (a vectorised 16-bit test); both keep every other owner unchanged and spare most
+//!   of the envelope's pops, whose branches mispredict. Every kept parabola owns at least one
+//!   column; each writes its values in fixed 8-wide vector blocks from its start straight into
+//!   the output (the next parabola, or the next row written afterwards, overwrites the excess),
+//!   and run interiors get 0 and themselves by one fill per run.
+//!
+//! Measured speed: see [`Edt`].
 
-/// "No site above" in the downward sweep: so far above that any real site below is nearer.
-const NO_SITE_ABOVE: i32 = -(1 << 30);
-/// "No site below" in the upward sweep.
-const NO_SITE_BELOW: i32 = 1 << 30;
+/// Lane type of the vertical pass: the distance from a cell to the nearest site above (or
+/// below) in its column, saturating at `FAR` ("no site that way"). `FAR` exceeds every real
+/// distance (`rows - 1`) for the grids a type is chosen for, so saturation never loses one.
+trait Dist: Copy + Default + Ord + std::fmt::Debug {
+    const FAR: Self;
+    /// Columns per sweep block (two SSE2 registers).
+    const BLOCK: usize;
+    /// Whether the type has the dominance filter.
+    const DOMINANCE: bool;
+    /// The distance one row farther, or 0 on a site; bit arithmetic, which vectorises (a select
+    /// on a loaded flag tends to be compiled into a mispredicting branch).
+    fn step(self, site: bool) -> Self;
+    fn get(self) -> i64;
+    /// A row index (below `FAR` for the grids the type is chosen for).
+    fn from_row(r: usize) -> Self;
+    fn wrapping_add(self, other: Self) -> Self;
+    fn wrapping_sub(self, other: Self) -> Self;
+    /// Dominance flags of a row (see [`RowPass::drop_dominated`]) from the squared heights padded by
+    /// `G_PAD` `FAR` columns on each side, into `out` (one 0/1 byte per column); false when the
+    /// type has no filter (then `out` is untouched).
+    fn dominance_flags(heights: &[u16], rows: usize, out: &mut [u8]) -> bool;
+    /// `self^2` for the dominance filter, `u16::MAX` for `FAR` (only meaningful for bytes).
+    fn height16(self) -> u16;
+}
 
-/// Grids with a side of this many cells or more are rejected: with it the sentinels above stay
-/// farther than any real site, and every squared distance stays below 2^59, so envelope numerators
-/// fit `i64` (cross products use `i128`). The hot loops rely on these bounds and use wrapping
-/// arithmetic, which never actually wraps but spares the dev profile's overflow checks (they
-/// block vectorisation and branch-free selects).
+macro_rules! dist_impl {
+    ($t:ty, $far:expr, $dominance:expr, $dominance_flags:expr) => {
+        impl Dist for $t {
+            const FAR: Self = $far;
+            const DOMINANCE: bool = $dominance;
+            const BLOCK: usize = 32 / std::mem::size_of::<$t>();
+            fn step(self, site: bool) -> Self {
+                self.saturating_add(1) & <$t>::from(site).wrapping_sub(1)
+            }
+            fn get(self) -> i64 {
+                i64::from(self)
+            }
+            fn from_row(r: usize) -> Self {
+                r as $t
+            }
+            fn wrapping_add(self, other: Self) -> Self {
+                <$t>::wrapping_add(self, other)
+            }
+            fn wrapping_sub(self, other: Self) -> Self {
+                <$t>::wrapping_sub(self, other)
+            }
+            fn dominance_flags(heights: &[u16], rows: usize, out: &mut [u8]) -> bool {
+                $dominance_flags(heights, rows, out)
+            }
+            fn height16(self) -> u16 {
+                if self == Self::FAR {
+                    u16::MAX
+                } else {
+                    (self as u16).wrapping_mul(self as u16)
+                }
+            }
+        }
+    };
+}
+
+// Rows < 256: bytes, 16 columns per SSE2 instruction (saturating add, unsigned min), with the
+// dominance filter.
+dist_impl!(u8, u8::MAX, true, |heights: &[u16], rows: usize, out: &mut [u8]| {
+    // With rows <= 128 a real `4 h(c)` (h <= 127^2) cannot saturate, which spares a test.
+    if rows <= 128 {
+        dominance_flags_u8::<false>(heights, out)
+    } else {
+        dominance_flags_u8::<true>(heights, out)
+    }
+});
+// Rows < 2^15: signed 16-bit lanes (SSE2 has a signed, not an unsigned, 16-bit min).
+dist_impl!(i16, i16::MAX, false, |_: &[u16], _: usize, _: &mut [u8]| false);
+// Otherwise (rows < 2^29).
+dist_impl!(i32, i32::MAX, false, |_: &[u16], _: usize, _: &mut [u8]| false);
+
+/// Dominance flags for byte distances from their squares (padded like `g`, see
+/// [`Dist::height16`]: exact, `254^2 < 2^16`, and `u16::MAX` for a `FAR` column, one without
+/// sites), in 16-bit lanes with saturating sums. Column `c` is flagged when a pair of site
+/// columns `a = c - da`, `b = c + db` leaves it no real abscissa, i.e. `bp(c, b) <= bp(a, c)`
+/// for the breakpoints `bp`, which multiplies out to
+/// `da h(b) + db h(a) + da db (da + db) <= (da + db) h(c)`; pairs (1, 1), (2, 1), (1, 2), (3, 1)
+/// and (1, 3) (the nearer ones catch the most). The test is conservative (keeping a candidate is
+/// always correct): a saturated right side never flags (`SATURATING`: it can happen with 129
+/// rows or more), and a saturated left side (which includes every `FAR` neighbour) exceeds any
+/// unsaturated right side; otherwise both sides are exact.
+#[inline(never)]
+fn dominance_flags_u8<const SATURATING: bool>(heights: &[u16], out: &mut [u8]) -> bool {
+    let n = out.len();
+    let h = &heights[..n + 2 * G_PAD];
+    let at = |offset: usize| &h[offset..offset + n];
+    let (m3, m2, m1, c0, p1, p2, p3) = (at(0), at(1), at(2), at(3), at(4), at(5), at(6));
+    for (i, o) in out.iter_mut().enumerate() {
+        let (a3, a2, a1, hc, b1, b2, b3) = (m3[i], m2[i], m1[i], c0[i], p1[i], p2[i], p3[i]);
+        let twice = hc.saturating_add(hc);
+        let thrice = twice.saturating_add(hc);
+        let four = twice.saturating_add(twice);
+        let flag = |lhs: u16, rhs: u16| (lhs <= rhs) & (!SATURATING || rhs != u16::MAX);
+        let d11 = flag(a1.saturating_add(b1).saturating_add(2), twice);
+        let d21 = flag(a2.saturating_add(b1).saturating_add(b1).saturating_add(6), thrice);
+        let d12 = flag(a1.saturating_add(a1).saturating_add(b2).saturating_add(6), thrice);
+        let d31 = flag(a3.saturating_add(b1).saturating_add(b1).saturating_add(b1).saturating_add(12), four);
+        let d13 = flag(a1.saturating_add(a1).saturating_add(a1).saturating_add(b3).saturating_add(12), four);
+        *o = u8::from(d11 | d21 | d12 | d31 | d13);
+    }
+    true
+}
+
+/// Grids with a side of this many cells or more are rejected: with it the `i32` sentinels stay
+/// farther than any real site, and every squared distance and envelope numerator stays below
+/// 2^61, so i64 never overflows. The hot loops rely on these bounds and use wrapping arithmetic,
+/// which never actually wraps but spares the dev profile's overflow checks (they block
+/// vectorisation and branch-free selects).
 const MAX_SIDE_CELLS: usize = 1 << 29;
 
-/// Squared distances below this are exact in `f32`, which enables the vectorised `f32` square
-/// root (see [`Edt::run`]).
+/// Squared distances below this are exact in `f32`, which enables the narrow mode (see
+/// [`Edt::run`]).
 const F32_EXACT_INT_LIMIT: i64 = 1 << 24;
 
-/// Integers of smaller magnitude are exact in `f64` (see [`floor_div`]).
-const F64_EXACT_INT_LIMIT: i64 = 1 << 53;
+/// `FAR` columns padding the per-row `g` buffer on each side (column c at index c + G_PAD), for
+/// the dominance filter's neighbours up to 3 columns away.
+const G_PAD: usize = 3;
 
-/// Height of a column without sites (and of the two virtual columns beside the grid) in the
-/// candidate filter: the sum of two of them stays far above twice any real height (< 2^59) and
-/// below `i64::MAX`.
-const FAR_HEIGHT_SQ: i64 = 1 << 61;
+/// Width of the vector blocks of the narrow-mode writer.
+const BLOCK: usize = 8;
+/// Lane offsets of a block.
+const LANES: [f32; BLOCK] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
 
-/// Reusable scratch buffers of the distance transform (no allocation once warmed up for a size).
+/// One parabola `h + (x - col)^2` of a row's lower envelope, owning the integer columns from
+/// `start` to the next parabola's start.
+#[derive(Debug, Default, Clone, Copy)]
+struct Parabola {
+    col: i64,
+    /// `h + col^2`.
+    f: i64,
+    start: i64,
+}
+
+/// `ceil(2^64 / d)` for `d >= 2`. With `m = ceil(2^64 / d) = (2^64 + e) / d`, `0 <= e < d`:
+/// `n * m / 2^64 = n / d + n e / (d 2^64)`, and the excess is below `1 / d` (the smallest gap
+/// between the fraction of `n / d` and the next integer) when `n e < 2^64`, in particular when
+/// `n d <= 2^64`; then `(n * m) >> 64 = floor(n / d)` exactly.
+fn reciprocal(d: u64) -> u64 {
+    u64::MAX / d + 1
+}
+
+/// Runs `$body` on fixed-length column ranges of `$block` columns (the optimiser sees the length,
+/// so each is straight vector code without a scalar remainder loop) and, when `$cols` is no
+/// multiple of the block, once more on the last `$block` columns. The sweep updates are pure
+/// functions of other rows' values, so recomputing the overlap is harmless. Rows shorter than a
+/// block are one short range.
+macro_rules! for_blocks {
+    ($cols:expr, $block:expr, |$range:ident| $body:block) => {{
+        let (cols, block) = ($cols, $block);
+        if cols < block {
+            let $range = 0..cols;
+            $body
+        } else {
+            let mut x = 0;
+            while x + block <= cols {
+                let $range = x..x + block;
+                $body
+                x += block;
+            }
+            if x < cols {
+                let $range = cols - block..cols;
+                $body
+            }
+        }
+    }};
+}
+
+/// One row of a sweep: distance to the nearest site at or on the far side of this row, from the
+/// previous row's (above for the downward sweep, below for the upward one). Separate slice
+/// arguments of a non-inlined function tell the optimiser that they do not alias, so the loop is
+/// vectorised without a runtime overlap check.
+#[inline(never)]
+fn sweep_row<D: Dist>(sites: &[bool], prev: &[D], out: &mut [D]) {
+    for_blocks!(sites.len(), D::BLOCK, |range| {
+        for ((o, &p), &site) in out[range.clone()].iter_mut().zip(&prev[range.clone()]).zip(&sites[range]) {
+            *o = p.step(site);
+        }
+    });
+}
+
+/// One row of the downward sweep merged with the stored upward one: `above` (distance to the
+/// nearest site at or above) from the previous row's `prev_above`, then `g` = the smaller of it
+/// and `below`, and `site_row` = the row of that site, the upper one on ties (which makes the
+/// final rule "smallest row"; garbage in columns without sites, which are never read).
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn sweep_merge_row<D: Dist, const HEIGHTS: bool>(
+    row: D,
+    sites: &[bool],
+    below: &[D],
+    prev_above: &[D],
+    above: &mut [D],
+    g: &mut [D],
+    site_row: &mut [D],
+    heights: &mut [u16],
+) {
+    for_blocks!(sites.len(), D::BLOCK, |range| {
+        let (sites, below, prev_above) = (&sites[range.clone()], &below[range.clone()], &prev_above[range.clone()]);
+        let (above, g, site_row) = (&mut above[range.clone()], &mut g[range.clone()], &mut site_row[range.clone()]);
+        for (((((a, gg), sr), &pa), &b), &site) in above.iter_mut().zip(g.iter_mut()).zip(site_row).zip(prev_above).zip(below).zip(sites) {
+            *a = pa.step(site);
+            let up = *a <= b;
+            *gg = if up { *a } else { b };
+            *sr = if up { row.wrapping_sub(*a) } else { row.wrapping_add(b) };
+        }
+        if HEIGHTS {
+            // Squared heights for the dominance filter, from the values just computed (read
+            // back well after they were written, unlike a separate pass right before the
+            // filter, whose shifted loads would wait on the stores).
+            for (hh, &gg) in heights[range].iter_mut().zip(g.iter()) {
+                *hh = gg.height16();
+            }
+        }
+    });
+}
+
+/// A 0/1 byte.
+trait Flag: Copy {
+    fn byte(self) -> u8;
+}
+
+impl Flag for bool {
+    fn byte(self) -> u8 {
+        u8::from(self)
+    }
+}
+
+impl Flag for u8 {
+    fn byte(self) -> u8 {
+        self
+    }
+}
+
+/// Eight 0/1 bytes as bits 0..8: one (load-combined) word, whose multiplication moves byte k's
+/// bit to bit 56 + k without carries (all partial products land on distinct bits).
+fn pack8<F: Flag>(c8: &[F]) -> u64 {
+    let bytes: [u8; 8] = std::array::from_fn(|k| c8[k].byte());
+    u64::from_le_bytes(bytes).wrapping_mul(0x0102_0408_1020_4080) >> 56
+}
+
+/// Sixty-four bools as a word.
+fn pack64<F: Flag>(c64: &[F]) -> u64 {
+    c64.chunks_exact(8).enumerate().fold(0, |word, (i, c8)| word | (pack8(c8) << (8 * i)))
+}
+
+/// Bit `x % 64` of `words[x / 64]` = `flags[x]` (`words.len() == flags.len() / 64 + 1`); bits past
+/// the row are zero.
+fn pack_bits<F: Flag>(flags: &[F], words: &mut [u64]) {
+    let mut chunks = flags.chunks_exact(64);
+    for (w, c64) in words.iter_mut().zip(chunks.by_ref()) {
+        *w = pack64(c64);
+    }
+    let tail = chunks.remainder();
+    let mut eights = tail.chunks_exact(8);
+    let mut word = 0u64;
+    for (i, c8) in eights.by_ref().enumerate() {
+        word |= pack8(c8) << (8 * i);
+    }
+    let done = tail.len() - eights.remainder().len();
+    for (k, &b) in eights.remainder().iter().enumerate() {
+        word |= u64::from(b.byte()) << (done + k);
+    }
+    words[flags.len() / 64] = word;
+}
+
+/// Resize `v` to `n` only when its length differs: every buffer is fully overwritten before it
+/// is read, so a warmed-up instance neither allocates nor zeroes.
+fn fit<T: Clone + Default>(v: &mut Vec<T>, n: usize) {
+    if v.len() != n {
+        v.clear();
+        v.resize(n, T::default());
+    }
+}
+
+/// Pass-1 buffers for one lane type.
+#[derive(Debug, Default, Clone)]
+struct VerticalPass<D> {
+    /// Per cell: distance to the nearest site at or below in its column (`FAR` if none).
+    below: Vec<D>,
+    /// A row of `FAR`: the upward sweep's row `rows` and the downward sweep's row -1.
+    far: Vec<D>,
+    /// The downward sweep's distances to the nearest site at or above, for the current and the
+    /// previous row, alternating.
+    above: [Vec<D>; 2],
+    /// Per column of the current row: distance to the chosen nearest site of the column.
+    g: Vec<D>,
+    /// Per column of the current row: row of that site.
+    site_row: Vec<D>,
+}
+
+/// Pass-2 buffers.
+#[derive(Debug, Default, Clone)]
+struct RowPass {
+    /// Bit per column: the column holds at least one site.
+    has_site: Vec<u64>,
+    /// Bit per column of the current row: site; one extra word so that the virtual site right of
+    /// the row has a bit.
+    site_bits: Vec<u64>,
+    /// Bit per column: envelope candidate of the current row.
+    candidates: Vec<u64>,
+    /// Bit per column: site of the current row whose row neighbours are sites too.
+    interiors: Vec<u64>,
+    /// Dominance filter: squared heights of the current row (padded like `g`, written by the
+    /// downward sweep), flags per column and their bits.
+    heights16: Vec<u16>,
+    dominated: Vec<u8>,
+    dominated_bits: Vec<u64>,
+    /// The current row's lower envelope.
+    envelope: Vec<Parabola>,
+    /// The writer's output for the last row (`cols + BLOCK`: blocks run past the row end; the
+    /// other rows run into the next row, which is written later).
+    row_dist: Vec<f32>,
+    row_nearest: Vec<u32>,
+    /// `reciprocal(2 k)` at index `k` (index 0 unused), for `k` up to the current `cols` rounded
+    /// up to a power of two.
+    reciprocals: Vec<u64>,
+}
+
+/// Reusable buffers of the distance transform (no allocation once warmed up for a size).
 ///
-/// Measured speed: dev profile (opt-level 3) on the 2-core Xeon build VM, shared with other jobs;
-/// temporary example binary (since deleted) taking the minimum over 600 batches of 4 runs while
-/// cycling through 8 different masks of each kind, so that the branch predictor cannot memorise
-/// one input. With `nearest` / without:
-/// - 101x201, clustered walls covering 75 % of the grid (a clearance map): ~110 / ~99 us;
-/// - 101x201, uniform random sites at 2 / 10 / 50 / 75 %: ~162 / ~172 / ~136 / ~118 us (with);
-/// - 51x101: 28-41 us; 201x401: 420-690 us.
+/// Measured speed: release profile on the 2-core Xeon VM shared with other jobs (its speed
+/// drifts by 10 % over minutes, so compare figures from one session); `examples/kernel_bench.rs`
+/// (minimum over rounds that each cycle through 8 sector masks of the product's shape, a few
+/// rectangular holes, ~25 % passable) and callgrind instructions per call. D_free (sites = the
+/// ~75 % cells outside the free space) / D_free with `nearest` / D_obs (sites = the ~25 % free
+/// cells) / D_obs with `nearest`:
+/// - 51x101: 12.0 / 14.3 / 16.3 / 18.6 us, 202k / 226k / 264k / 289k instructions (the previous
+///   Felzenszwalb-style kernel, same session: 26.6 / 29.7 / 29.7 / 33.4 us, 464k / 536k / 522k /
+///   595k);
+/// - 101x201: 48 / 50 / 66 / 71 us, 0.65M / 0.73M / 0.94M / 1.03M instructions (before: 104 / 114
+///   / 117 / 126 us, 1.76M / 2.05M / 2.05M / 2.33M).
 ///
-/// So the 100 us target holds for wall-like masks only: sparse random sites make the envelope
-/// construction pop often, and each pop decision is an unpredictable branch.
+/// The 12 us (51x101) and 45 us (101x201) targets hold for D_free only: the D_obs rows hold about
+/// twice the envelope candidates (most columns have sites, few are run interiors), and the
+/// envelope build plus the block writer cost ~40 instructions per candidate and ~25 per kept
+/// parabola, with one mispredicted branch per pop; the remaining third is the vectorised passes.
 #[derive(Debug, Default, Clone)]
 pub struct Edt {
-    /// Per cell: row of the chosen nearest site in the cell's own column (a sentinel in columns
-    /// without sites, which pass 2 ignores).
-    column_site_row: Vec<i32>,
-    /// Per column: last site row seen by the current vertical sweep.
-    sweep_site_row: Vec<i32>,
-    /// Per column: whether it holds at least one site.
-    column_has_site: Vec<bool>,
-    /// Per column: all ones when it holds no site, else zero.
-    column_no_site_mask: Vec<i64>,
-    row: RowScratch,
-    /// Tests: use the i128 and integer-division paths that only large grids need.
+    bytes: VerticalPass<u8>,
+    shorts: VerticalPass<i16>,
+    ints: VerticalPass<i32>,
+    rows: RowPass,
+    /// Tests: use the integer-division, f64 square-root and 32-bit sweep paths that only large
+    /// grids need.
     #[cfg(test)]
     force_wide: bool,
-}
-
-/// Pass-2 buffers for one row (all sized once per run).
-#[derive(Debug, Default, Clone)]
-struct RowScratch {
-    /// Squared vertical distance of every column to its nearest site, at index `c + 1`, with
-    /// `FAR_HEIGHT_SQ` for columns without sites and for the virtual columns -1 and `cols`.
-    padded_height_sq: Vec<i64>,
-    /// Columns entering the envelope construction (a prefix; one spare slot for the branch-free
-    /// compaction).
-    candidates: Vec<u32>,
-    /// Lower envelope by increasing column: `[col, height_sq, break_num, break_den]` for the
-    /// parabola `height_sq + (x - col)^2` and its left breakpoint `break_num / break_den`
-    /// (`break_den > 0`) where the previous envelope parabola stops winning. One array (one bounds
-    /// check and one cache line per push or pop).
-    envelope: Vec<[i64; 4]>,
-    /// Per column (plus one overflow slot): number of envelope parabolas (after the first) whose
-    /// owned interval starts there; turned in place into the owner of each column.
-    owner: Vec<u32>,
-    /// Per column: all ones off sites, zero on sites.
-    off_site_mask: Vec<u64>,
-    /// Left breakpoint numerator (denominator 1) of the first envelope parabola: below every real
-    /// breakpoint, so the first parabola is never popped.
-    first_break_num: i64,
-}
-
-/// Real abscissa where parabola `p` (left) and `q` (right, `q_col > p_col`) are equal, as
-/// `(num, den)`. `p` wins (ties included) left of it and `q` right of it.
-fn breakpoint(p_col: i64, p_height_sq: i64, q_col: i64, q_height_sq: i64) -> (i64, i64) {
-    let dcol = q_col.wrapping_sub(p_col);
-    let num = q_height_sq.wrapping_sub(p_height_sq).wrapping_add(dcol.wrapping_mul(q_col.wrapping_add(p_col)));
-    (num, dcol.wrapping_mul(2))
-}
-
-/// `a_num / a_den <= b_num / b_den` for positive denominators, exactly. `WIDE` selects i128
-/// products; without it the caller guarantees that the i64 products cannot overflow.
-fn rational_le<const WIDE: bool>(a_num: i64, a_den: i64, b_num: i64, b_den: i64) -> bool {
-    if WIDE {
-        // A product of two i64 always fits i128, so wrapping never wraps.
-        let lhs = i128::from(a_num).wrapping_mul(i128::from(b_den));
-        let rhs = i128::from(b_num).wrapping_mul(i128::from(a_den));
-        lhs <= rhs
-    } else {
-        a_num.wrapping_mul(b_den) <= b_num.wrapping_mul(a_den)
-    }
-}
-
-/// `if choose_a { a } else { b }` as bit arithmetic, which vectorises in the sweeps (a scalar
-/// select on a loaded flag tends to be compiled into a mispredicting branch).
-fn select_i32(choose_a: bool, a: i32, b: i32) -> i32 {
-    let mask = i32::from(choose_a).wrapping_neg();
-    (a & mask) | (b & !mask)
-}
-
-/// One row of the downward sweep: `last` (per column, the last site row at or above) is updated
-/// and copied into `out`. Separate slice arguments of a non-inlined function tell the optimiser
-/// that they do not alias, so the loop is vectorised without a runtime overlap check (whose
-/// scalar fallback turns the selects into mispredicting branches).
-#[inline(never)]
-fn sweep_down_row(row: i32, sites: &[bool], last: &mut [i32], out: &mut [i32]) {
-    for ((o, l), &site) in out.iter_mut().zip(last.iter_mut()).zip(sites) {
-        *l = select_i32(site, row, *l);
-        *o = *l;
-    }
-}
-
-/// One row of the upward sweep: `next` (per column, the next site row at or below) is updated
-/// and merged into `out` (the downward result); `<=` sends ties to the upper site, which makes the
-/// final rule "smallest row".
-#[inline(never)]
-fn sweep_up_row(row: i32, sites: &[bool], next: &mut [i32], out: &mut [i32]) {
-    for ((o, n), &site) in out.iter_mut().zip(next.iter_mut()).zip(sites) {
-        *n = select_i32(site, row, *n);
-        let up = *o;
-        let up_gap = row.wrapping_sub(up);
-        let down_gap = n.wrapping_sub(row);
-        *o = select_i32(up_gap <= down_gap, up, *n);
-    }
-}
-
-/// How `floor(num / den)` is evaluated; the cheapest exact choice is made once per run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Division {
-    /// `|num| < 2^24`: one f32 division.
-    F32,
-    /// `|num| < 2^53`: one f64 division.
-    F64,
-    Integer,
-}
-
-/// `floor(num / den)` for `den > 0`.
-///
-/// The float paths are exact: with `|num| < 2^p` (p = 24 or 53) both operands are exact and the
-/// rounding error `|num / den| * 2^-p` is below `1 / den`, the smallest distance from a
-/// non-integer quotient to an integer, so the rounded quotient stays in the same open unit
-/// interval (or is the exact integer). Truncation then rounds negative non-integers up, which the
-/// product test corrects. Both are far cheaper than `idiv`, and baseline x86-64 has no float floor.
-fn floor_div(num: i64, den: i64, division: Division) -> i64 {
-    let truncated = match division {
-        Division::F32 => (num as f32 / den as f32) as i64,
-        Division::F64 => (num as f64 / den as f64) as i64,
-        Division::Integer => return num.div_euclid(den),
-    };
-    truncated.wrapping_sub(i64::from(truncated.wrapping_mul(den) > num))
-}
-
-/// How pass 2 writes a row.
-#[derive(Debug, Clone, Copy)]
-struct RowMode {
-    /// Store squared distances (exact in f32) for the later vectorised square root.
-    store_squared: bool,
-    division: Division,
-    /// Breakpoint cross products fit i64.
-    narrow_products: bool,
 }
 
 impl Edt {
@@ -200,7 +396,7 @@ impl Edt {
     /// # Panics
     /// If a slice length differs from `rows * cols`, if a side is `2^29` cells or more, or if
     /// `rows * cols > u32::MAX` (site indices must fit `u32` with `u32::MAX` kept for "none").
-    pub fn run(&mut self, is_site: &[bool], rows: usize, cols: usize, dist: &mut [f32], mut nearest: Option<&mut [u32]>) {
+    pub fn run(&mut self, is_site: &[bool], rows: usize, cols: usize, dist: &mut [f32], nearest: Option<&mut [u32]>) {
         let cells = rows.saturating_mul(cols);
         assert!(rows < MAX_SIDE_CELLS && cols < MAX_SIDE_CELLS, "grid side too large");
         assert!(cells <= u32::MAX as usize, "grid has more than u32::MAX cells");
@@ -212,55 +408,17 @@ impl Edt {
         if cells == 0 {
             return;
         }
-        self.vertical_pass(is_site, rows, cols);
-        if !self.column_has_site.contains(&true) {
-            dist.fill(f32::INFINITY);
-            if let Some(n) = nearest.as_deref_mut() {
-                n.fill(u32::MAX);
-            }
-            return;
-        }
-        // Bounds every squared distance and every envelope breakpoint numerator.
+        // Narrow mode: squared distances exact in f32 (vector arithmetic and square roots) and
+        // exact reciprocal division: envelope numerators are below rows^2 + 2 cols^2 and
+        // denominators below 2 cols, so `max_d2 < 2^24` (sides < 4097) gives `num * den < 2^64`.
         let max_d2 = ((rows - 1) * (rows - 1) + (cols - 1) * (cols - 1)) as i64;
-        let division = if self.force_wide() {
-            Division::Integer
-        } else if max_d2 < F32_EXACT_INT_LIMIT {
-            Division::F32
-        } else if max_d2 < F64_EXACT_INT_LIMIT {
-            Division::F64
-        } else {
-            Division::Integer
-        };
-        // Breakpoint numerators (sentinel included) are at most max_d2 + 1 in magnitude and
-        // denominators at most 2 cols: decide whether their cross products fit i64.
-        let narrow_products = (max_d2 as i128 + 1) * (2 * cols as i128) < i128::from(i64::MAX) && !self.force_wide();
-        let mode = RowMode { store_squared: max_d2 < F32_EXACT_INT_LIMIT, division, narrow_products };
-        self.row.prepare(cols, max_d2);
-        for r in 0..rows {
-            let span = r * cols..(r + 1) * cols;
-            let site_rows = &self.column_site_row[span.clone()];
-            let row = &mut self.row;
-            row.fill_heights(r, site_rows, &self.column_no_site_mask);
-            let candidate_count = row.select_candidates(&self.column_has_site);
-            let envelope_len = if mode.narrow_products {
-                row.build_envelope::<false>(candidate_count)
-            } else {
-                row.build_envelope::<true>(candidate_count)
-            };
-            row.find_owners(envelope_len, cols, mode.division);
-            row.fill_site_masks(&is_site[span.clone()]);
-            match nearest.as_deref_mut() {
-                Some(n) => row.write_row::<true>(r, site_rows, &mut dist[span.clone()], &mut n[span], mode.store_squared),
-                None => row.write_row::<false>(r, site_rows, &mut dist[span], &mut [], mode.store_squared),
-            }
-        }
-        if mode.store_squared {
-            // For integers below 2^24 `(d2 as f32).sqrt()` equals `(d2 as f64).sqrt() as f32`:
-            // rounding sqrt to 53 bits and then to 24 is innocuous because 53 >= 2 * 24 + 2
-            // (Figueroa), and a unit test checks it exhaustively. This loop vectorises.
-            for d in dist.iter_mut() {
-                *d = d.sqrt();
-            }
+        let wide = max_d2 >= F32_EXACT_INT_LIMIT || self.force_wide();
+        let p = &mut self.rows;
+        match (rows <= usize::from(u8::MAX), rows <= i16::MAX as usize, wide) {
+            (true, _, false) => run_passes::<u8, false>(&mut self.bytes, p, is_site, rows, cols, dist, nearest),
+            (false, _, false) => run_passes::<i16, false>(&mut self.shorts, p, is_site, rows, cols, dist, nearest),
+            (_, true, true) => run_passes::<i16, true>(&mut self.shorts, p, is_site, rows, cols, dist, nearest),
+            (_, false, true) => run_passes::<i32, true>(&mut self.ints, p, is_site, rows, cols, dist, nearest),
         }
     }
 
@@ -271,183 +429,321 @@ impl Edt {
         }
         false
     }
+}
 
-    /// Pass 1: `column_site_row[i]` = row of the nearest site in cell `i`'s column (ties to the
-    /// smaller row), and `column_has_site`. Branch-free selects with far sentinels, so the loops
-    /// vectorise and random masks cost no mispredictions.
-    fn vertical_pass(&mut self, is_site: &[bool], rows: usize, cols: usize) {
-        self.column_site_row.clear();
-        self.column_site_row.resize(rows * cols, 0);
-        self.sweep_site_row.clear();
-        self.sweep_site_row.resize(cols, NO_SITE_ABOVE);
-        // Downward sweep: nearest site at or above.
-        for r in 0..rows {
-            let span = r * cols..(r + 1) * cols;
-            sweep_down_row(r as i32, &is_site[span.clone()], &mut self.sweep_site_row, &mut self.column_site_row[span]);
+/// Both passes for one lane type; `WIDE`: integer divisions and scalar f64 square roots.
+fn run_passes<D: Dist, const WIDE: bool>(
+    v: &mut VerticalPass<D>,
+    p: &mut RowPass,
+    is_site: &[bool],
+    rows: usize,
+    cols: usize,
+    dist: &mut [f32],
+    mut nearest: Option<&mut [u32]>,
+) {
+    let cells = rows * cols;
+    let words = cols / 64 + 1;
+    // Pass 1, upward half, stored per cell.
+    fit(&mut v.below, cells);
+    if v.far.len() != cols {
+        v.far.clear();
+        v.far.resize(cols, D::FAR);
+    }
+    for r in (0..rows).rev() {
+        let (head, done) = v.below.split_at_mut((r + 1) * cols);
+        let prev = if r + 1 == rows { &v.far[..] } else { &done[..cols] };
+        sweep_row(&is_site[r * cols..(r + 1) * cols], prev, &mut head[r * cols..]);
+    }
+    // Row 0's distances are FAR exactly in the columns without sites.
+    p.has_site.clear();
+    p.has_site.resize(words, 0);
+    let mut any_site = false;
+    for (c, &d) in v.below[..cols].iter().enumerate() {
+        let has = d != D::FAR;
+        p.has_site[c / 64] |= u64::from(has) << (c % 64);
+        any_site |= has;
+    }
+    if !any_site {
+        dist.fill(f32::INFINITY);
+        if let Some(n) = nearest.as_deref_mut() {
+            n.fill(u32::MAX);
         }
-        self.column_has_site.clear();
-        self.column_has_site.extend(self.sweep_site_row.iter().map(|&last| last != NO_SITE_ABOVE));
-        self.column_no_site_mask.clear();
-        self.column_no_site_mask.extend(self.column_has_site.iter().map(|&has| i64::from(has) - 1));
-        // Upward sweep: nearest site at or below, merged with the downward result.
-        self.sweep_site_row.fill(NO_SITE_BELOW);
-        for r in (0..rows).rev() {
-            let span = r * cols..(r + 1) * cols;
-            sweep_up_row(r as i32, &is_site[span.clone()], &mut self.sweep_site_row, &mut self.column_site_row[span]);
+        return;
+    }
+    // Power-of-two sizes: see `RowPass::build_envelope`.
+    let pow2_cols = cols.next_power_of_two();
+    if p.reciprocals.len() != pow2_cols {
+        p.reciprocals.clear();
+        p.reciprocals.push(0);
+        p.reciprocals.extend((1..pow2_cols as u64).map(|k| reciprocal(2 * k)));
+    }
+    // `g` is padded by `G_PAD` FAR columns on each side (column c at index c + G_PAD).
+    fit(&mut v.g, (cols + 2 * G_PAD).next_power_of_two());
+    v.g[..G_PAD].fill(D::FAR);
+    v.g[cols + G_PAD..cols + 2 * G_PAD].fill(D::FAR);
+    fit(&mut v.site_row, pow2_cols);
+    fit(&mut v.above[0], cols);
+    fit(&mut v.above[1], cols);
+    fit(&mut p.site_bits, words + 1);
+    fit(&mut p.candidates, words);
+    fit(&mut p.interiors, words);
+    fit(&mut p.dominated, cols);
+    // Squared heights padded like `g` (the pads `u16::MAX`, as for `FAR`).
+    if p.heights16.len() != cols + 2 * G_PAD {
+        p.heights16.clear();
+        p.heights16.resize(cols + 2 * G_PAD, u16::MAX);
+    }
+    fit(&mut p.dominated_bits, words);
+    fit(&mut p.envelope, (cols + 1).next_power_of_two());
+    fit(&mut p.row_dist, cols + BLOCK);
+    fit(&mut p.row_nearest, cols + BLOCK);
+    // Pass 2 top-down, fused with the downward sweep: a row's blocks may run into the next row,
+    // which is written afterwards.
+    for r in 0..rows {
+        let span = r * cols..(r + 1) * cols;
+        let sites = &is_site[span.clone()];
+        let [above_a, above_b] = &mut v.above;
+        let (prev_above, above) = if r % 2 == 0 { (&*above_b, above_a) } else { (&*above_a, above_b) };
+        let prev_above = if r == 0 { &v.far[..] } else { &prev_above[..] };
+        let (g, heights) = (&mut v.g[G_PAD..cols + G_PAD], &mut p.heights16[G_PAD..cols + G_PAD]);
+        // Squared heights only where the dominance filter runs (bytes, narrow mode).
+        if WIDE || !D::DOMINANCE {
+            sweep_merge_row::<D, false>(
+                D::from_row(r),
+                sites,
+                &v.below[span.clone()],
+                prev_above,
+                above,
+                g,
+                &mut v.site_row[..cols],
+                heights,
+            );
+        } else {
+            sweep_merge_row::<D, true>(
+                D::from_row(r),
+                sites,
+                &v.below[span.clone()],
+                prev_above,
+                above,
+                g,
+                &mut v.site_row[..cols],
+                heights,
+            );
+        }
+        p.select_candidates(sites);
+        if !WIDE && D::DOMINANCE {
+            p.drop_dominated::<D>(rows);
+        }
+        let len = p.build_envelope::<D, WIDE>(&v.g, cols);
+        let envelope = &p.envelope[..=len];
+        // Where the writer's blocks may go: on into the next rows, or the scratch row at the end.
+        let direct = WIDE || span.end + BLOCK <= cells;
+        let out_end = if WIDE { span.end } else { span.end + BLOCK };
+        match nearest.as_deref_mut() {
+            Some(n) => {
+                if direct {
+                    write_row::<D, true, WIDE>(envelope, &v.site_row, &mut dist[span.start..out_end], &mut n[span.start..out_end]);
+                } else {
+                    let (mut row_dist, mut row_nearest) = (std::mem::take(&mut p.row_dist), std::mem::take(&mut p.row_nearest));
+                    write_row::<D, true, WIDE>(envelope, &v.site_row, &mut row_dist, &mut row_nearest);
+                    dist[span.clone()].copy_from_slice(&row_dist[..cols]);
+                    n[span.clone()].copy_from_slice(&row_nearest[..cols]);
+                    (p.row_dist, p.row_nearest) = (row_dist, row_nearest);
+                }
+                p.fill_interiors::<true>(r, &mut dist[span.clone()], &mut n[span]);
+            }
+            None => {
+                if direct {
+                    write_row::<D, false, WIDE>(envelope, &v.site_row, &mut dist[span.start..out_end], &mut []);
+                } else {
+                    let mut row_dist = std::mem::take(&mut p.row_dist);
+                    write_row::<D, false, WIDE>(envelope, &v.site_row, &mut row_dist, &mut []);
+                    dist[span.clone()].copy_from_slice(&row_dist[..cols]);
+                    p.row_dist = row_dist;
+                }
+                p.fill_interiors::<false>(r, &mut dist[span], &mut []);
+            }
         }
     }
 }
 
-impl RowScratch {
-    fn prepare(&mut self, cols: usize, max_d2: i64) {
-        // Real breakpoints are >= -max_d2 / 2 (|num| <= max_d2, den >= 2).
-        self.first_break_num = -(max_d2 + 1);
-        self.padded_height_sq.clear();
-        self.padded_height_sq.resize(cols + 2, FAR_HEIGHT_SQ);
-        self.candidates.clear();
-        self.candidates.resize(cols + 1, 0);
-        self.envelope.clear();
-        self.envelope.resize(cols, [0; 4]);
-        self.owner.clear();
-        self.owner.resize(cols + 1, 0);
-        self.off_site_mask.clear();
-        self.off_site_mask.resize(cols, 0);
-    }
-
-    /// Heights of row `r`; `no_site_mask[c]` is all ones for columns without sites.
-    fn fill_heights(&mut self, r: usize, site_rows: &[i32], no_site_mask: &[i64]) {
-        let row = r as i64;
-        let cols = site_rows.len();
-        let heights = &mut self.padded_height_sq[1..cols + 1];
-        let masks = &no_site_mask[..cols];
-        for c in 0..cols {
-            let dr = row.wrapping_sub(i64::from(site_rows[c]));
-            heights[c] = (dr.wrapping_mul(dr) & !masks[c]) | (FAR_HEIGHT_SQ & masks[c]);
+impl RowPass {
+    /// Candidate bits of a row: columns with a site, minus run interiors. A site whose row
+    /// neighbours are both sites (outside the grid counts as a site here) owns only its own
+    /// column: elsewhere a neighbour site is strictly nearer. Leaving it out of the envelope
+    /// changes no other column's owner, and [`RowPass::fill_interiors`] writes its own answer.
+    fn select_candidates(&mut self, sites: &[bool]) {
+        let cols = sites.len();
+        let words = self.candidates.len();
+        pack_bits(sites, &mut self.site_bits[..words]);
+        self.site_bits[words] = 0;
+        // The virtual site right of the row.
+        self.site_bits[cols / 64] |= 1 << (cols % 64);
+        let mut carry_left = 1u64; // the virtual site left of the row
+        for w in 0..words {
+            let s = self.site_bits[w];
+            let left = (s << 1) | carry_left;
+            let right = (s >> 1) | (self.site_bits[w + 1] << 63);
+            carry_left = s >> 63;
+            let interior = s & left & right;
+            self.interiors[w] = interior;
+            self.candidates[w] = self.has_site[w] & !interior;
         }
     }
 
-    /// The columns worth feeding to the envelope: those with a site, minus two kinds that are
-    /// provably never the minimum anywhere except possibly at their own column (so dropping them
-    /// leaves every other column's minimum unchanged). This branch-free filter removes most pops,
-    /// whose unpredictable branches dominate the envelope cost.
-    /// - "Bumps": for columns `c - 1, c, c + 1` the middle parabola wins nowhere iff
-    ///   `bp(c, c + 1) <= bp(c - 1, c)`, which simplifies to `2 h(c) >= h(c - 1) + h(c + 1) + 2`.
-    /// - Interiors of site runs (`h = 0` at `c - 1, c, c + 1`): the middle parabola owns only its
-    ///   own column, a site whose answer [`RowScratch::write_row`] sets directly.
+    /// Dominance filter (byte distances, narrow mode): column `c` wins nowhere when, for two site
+    /// columns `a < c < b`, `bp(c, b) <= bp(a, c)` for the breakpoints (e.g. with the neighbours,
+    /// `2 h(c) >= h(c - 1) + h(c + 1) + 2`): up to the first breakpoint `a` is at least as near
+    /// (and the smaller column), beyond it `b` is nearer. Such a parabola never minimises
+    /// `(f, column)`, so leaving it out changes no owner (even with its dominators left out too:
+    /// the owner of a column never is one). It saves envelope candidates and most pops, whose
+    /// branches mispredict. See [`dominance_flags_u8`].
+    fn drop_dominated<D: Dist>(&mut self, rows: usize) {
+        if D::dominance_flags(&self.heights16, rows, &mut self.dominated) {
+            pack_bits(&self.dominated, &mut self.dominated_bits);
+            for (c, &b) in self.candidates.iter_mut().zip(&self.dominated_bits) {
+                *c &= !b;
+            }
+        }
+    }
+
+    /// Lower envelope of the candidate parabolas over the whole row (`g`: per column, the
+    /// vertical distance to its chosen site, at index `column + G_PAD` of a power-of-two sized
+    /// buffer); returns its length and appends a sentinel starting at `cols`. `WIDE` selects an integer division for the
+    /// exact floor division (else the multiplication by a reciprocal).
     ///
-    /// Returns the number of candidates. (Index loops with wrapping arithmetic: iterator adapters
-    /// such as `enumerate` carry overflow checks in the dev profile.)
-    fn select_candidates(&mut self, column_has_site: &[bool]) -> usize {
-        let cols = column_has_site.len();
-        let heights = &self.padded_height_sq[..cols + 2];
-        let candidates = &mut self.candidates[..cols + 1];
-        let mut count = 0usize;
-        for c in 0..cols {
-            let left = heights[c];
-            let h = heights[c.wrapping_add(1)];
-            let right = heights[c.wrapping_add(2)];
-            let bump = h.wrapping_mul(2) >= left.wrapping_add(right).wrapping_add(2);
-            let run_interior = (left | h | right) == 0;
-            candidates[count] = c as u32;
-            let keep = column_has_site[c] & !bump & !run_interior;
-            count = count.wrapping_add(usize::from(keep));
-        }
-        count
-    }
-
-    /// Lower envelope of the candidate parabolas (Felzenszwalb-Huttenlocher with exact rational
-    /// breakpoints); returns its length. Keeps only parabolas that win on a non-empty real
-    /// interval, so consecutive breakpoints strictly increase; ties go to the smaller column.
-    fn build_envelope<const WIDE: bool>(&mut self, candidate_count: usize) -> usize {
+    /// Pop test (Meijster): the newcomer `u` removes the top `p` when `f_u(t_p) < f_p(t_p)` at the
+    /// top's first owned column `t_p`; then `u` beats `p` on all of `p`'s columns, which are all
+    /// right of the parabola below. With `k = u - p` and `F(c) = h(c) + c^2`,
+    /// `f_u(x) - f_p(x) = num - 2 k x` for `num = F(u) - F(p)`, so the test is `num < 2 k t_p`,
+    /// and otherwise `u` starts at the first integer where it is strictly better,
+    /// `floor(num / 2k) + 1`, with `num >= 2 k t_p >= 0`. Ties at integers stay with the smaller
+    /// column, so every column's owner minimises `(f, column)` over the candidates, and a kept
+    /// parabola owns at least one column.
+    ///
+    /// Indices are masked with `len - 1` of power-of-two buffers: a no-op on valid indices that
+    /// lets the optimiser drop the bounds checks.
+    #[inline(always)]
+    fn build_envelope<D: Dist, const WIDE: bool>(&mut self, g: &[D], cols: usize) -> usize {
+        let last_col = cols as i64 - 1;
+        let envelope = &mut self.envelope[..];
+        let reciprocals = &self.reciprocals[..];
+        let (env_mask, g_mask, recip_mask) = (envelope.len() - 1, g.len() - 1, reciprocals.len() - 1);
         let mut len = 0usize;
-        // The top of the stack lives in registers: the next push compares against it without
-        // waiting for a store to be forwarded.
-        let (mut top_col, mut top_h, mut top_num, mut top_den) = (0i64, 0i64, 0i64, 1i64);
-        for &c in &self.candidates[..candidate_count] {
-            let q_col = i64::from(c);
-            let q_h = self.padded_height_sq[c as usize + 1];
-            let (mut q_num, mut q_den) = (self.first_break_num, 1i64);
-            if len > 0 {
-                loop {
-                    let (num, den) = breakpoint(top_col, top_h, q_col, q_h);
-                    if !rational_le::<WIDE>(num, den, top_num, top_den) {
-                        (q_num, q_den) = (num, den);
-                        break;
+        // The top of the stack lives in registers: the next pop test does not wait for a store
+        // to be forwarded.
+        let mut top = Parabola::default();
+        for (w, &word) in self.candidates.iter().enumerate() {
+            let mut bits = word;
+            while bits != 0 {
+                let c = (w * 64) | bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let col = c as i64;
+                let dr = g[(c + G_PAD) & g_mask].get();
+                let f = dr.wrapping_mul(dr).wrapping_add(col.wrapping_mul(col));
+                let mut start = 0i64;
+                while len > 0 {
+                    let k = col.wrapping_sub(top.col);
+                    let num = f.wrapping_sub(top.f);
+                    if num < k.wrapping_mul(top.start).wrapping_mul(2) {
+                        len -= 1;
+                        if len > 0 {
+                            top = envelope[(len - 1) & env_mask];
+                        }
+                        continue;
                     }
-                    // `q` beats the top everywhere right of the top's left breakpoint, so the
-                    // top wins nowhere (an equal breakpoint is a single three-way tie point,
-                    // which the smaller column takes). The first parabola is never popped.
-                    len -= 1;
-                    [top_col, top_h, top_num, top_den] = self.envelope[len - 1];
+                    let floor = if WIDE {
+                        num / k.wrapping_mul(2)
+                    } else {
+                        ((u128::from(num as u64) * u128::from(reciprocals[k as usize & recip_mask])) >> 64) as i64
+                    };
+                    start = floor.wrapping_add(1);
+                    break;
+                }
+                if start <= last_col {
+                    top = Parabola { col, f, start };
+                    envelope[len & env_mask] = top;
+                    len += 1;
                 }
             }
-            self.envelope[len] = [q_col, q_h, q_num, q_den];
-            len += 1;
-            (top_col, top_h, top_num, top_den) = (q_col, q_h, q_num, q_den);
         }
+        envelope[len & env_mask] = Parabola { col: 0, f: 0, start: cols as i64 };
         len
     }
 
-    /// `owner[x]` = envelope index owning column `x`. Parabola `j` owns the columns `x` with
-    /// `b_j < x <= b_{j+1}` (ties to the left), i.e. from `s_j = floor(b_j) + 1`. The starts are
-    /// non-decreasing in `j`, so the owner of `x` is the number of `j >= 1` with `s_j <= x`: a
-    /// histogram of the starts and a prefix sum, with no data-dependent branch or select (the x86
-    /// backend turns a prefix-max `cmov` chain into mispredicting branches). Parabolas owning no
-    /// column are skipped naturally.
-    fn find_owners(&mut self, envelope_len: usize, cols: usize, division: Division) {
-        let owner = &mut self.owner[..cols + 1];
-        owner.fill(0);
-        let last_slot = cols as i64;
-        for &[_, _, num, den] in &self.envelope[1..envelope_len] {
-            let floor = floor_div(num, den, division);
-            let start = floor.wrapping_add(1).clamp(0, last_slot) as usize;
-            owner[start] = owner[start].wrapping_add(1);
-        }
-        let mut count = 0u32;
-        for o in owner.iter_mut() {
-            count = count.wrapping_add(*o);
-            *o = count;
-        }
-    }
-
-    /// Per column of row `r`: all ones off sites, zero on sites. Kept in memory so that the masks
-    /// below stay bit operations (a select on a loaded flag is compiled into a branch).
-    fn fill_site_masks(&mut self, sites_row: &[bool]) {
-        let cols = sites_row.len();
-        let masks = &mut self.off_site_mask[..cols];
-        for x in 0..cols {
-            masks[x] = u64::from(sites_row[x]).wrapping_sub(1);
-        }
-    }
-
-    /// Outputs of row `r` from the owners: squared distances (or distances) and, when
-    /// `NEAREST`, nearest-site indices. A site gets 0 and itself directly (its own parabola may
-    /// have been dropped as a run interior).
-    fn write_row<const NEAREST: bool>(
-        &self,
-        r: usize,
-        site_rows: &[i32],
-        dist_row: &mut [f32],
-        nearest_row: &mut [u32],
-        store_squared: bool,
-    ) {
+    /// Run interiors (left out of the envelope): distance 0, nearest = the cell itself. One fill
+    /// per run of interior bits (a run crossing a word boundary takes two).
+    #[inline(always)]
+    fn fill_interiors<const NEAREST: bool>(&self, r: usize, dist_row: &mut [f32], nearest_row: &mut [u32]) {
         let cols = dist_row.len();
-        let owner = &self.owner[..cols];
-        let masks = &self.off_site_mask[..cols];
-        let cols_u32 = cols as u32;
-        let row_base = (r as u32).wrapping_mul(cols_u32);
-        for x in 0..cols {
-            let [col, height_sq, _, _] = self.envelope[owner[x] as usize];
-            let dx = (x as i64).wrapping_sub(col);
-            let d2 = height_sq.wrapping_add(dx.wrapping_mul(dx));
-            let d2 = (d2 as u64 & masks[x]) as i64;
-            dist_row[x] = if store_squared { d2 as f32 } else { (d2 as f64).sqrt() as f32 };
-            if NEAREST {
-                let via_envelope = (site_rows[col as usize] as u32).wrapping_mul(cols_u32).wrapping_add(col as u32);
-                let itself = row_base.wrapping_add(x as u32);
-                let off_site = masks[x] as u32;
-                nearest_row[x] = (via_envelope & off_site) | (itself & !off_site);
+        let row_base = (r * cols) as u32;
+        for (w, &word) in self.interiors.iter().enumerate() {
+            let mut bits = word;
+            while bits != 0 {
+                let first = bits.trailing_zeros() as usize;
+                let len = (!(bits >> first)).trailing_zeros() as usize;
+                // Clear the lowest run of ones: adding its lowest bit carries through it.
+                bits &= bits.wrapping_add(bits & bits.wrapping_neg());
+                let run = w * 64 + first..w * 64 + first + len;
+                dist_row[run.clone()].fill(0.0);
+                if NEAREST {
+                    let start = row_base.wrapping_add(run.start as u32);
+                    for (i, n) in nearest_row[run].iter_mut().enumerate() {
+                        *n = start.wrapping_add(i as u32);
+                    }
+                }
             }
+        }
+    }
+}
+
+/// Every parabola of `envelope` (plus its end sentinel) writes its distances (and site) over the
+/// columns it owns, into `row_dist` / `row_nearest` (narrow mode: `cols + BLOCK` long). Narrow
+/// mode: whole blocks of `BLOCK` columns from its start in f32 vector arithmetic (exact:
+/// integers below 2^24) with the square root, the excess being overwritten by the next parabola
+/// or landing past the row; a parabola owning more than a block loops. Wide mode: one exact
+/// scalar value per column. `site_row` (power-of-two length) gives each column's site row.
+#[inline(never)]
+fn write_row<D: Dist, const NEAREST: bool, const WIDE: bool>(
+    envelope: &[Parabola],
+    site_row: &[D],
+    row_dist: &mut [f32],
+    row_nearest: &mut [u32],
+) {
+    let Some(sr_mask) = site_row.len().checked_sub(1) else { return };
+    let cols = envelope.last().map_or(0, |p| p.start);
+    for pair in envelope.windows(2) {
+        let (p, next) = (pair[0], pair[1]);
+        let (start, end) = (p.start as usize, next.start as usize);
+        let h = p.f.wrapping_sub(p.col.wrapping_mul(p.col));
+        let site = if NEAREST { site_row[p.col as usize & sr_mask].get().wrapping_mul(cols).wrapping_add(p.col) as u32 } else { 0 };
+        if WIDE {
+            for x in start..end {
+                let dx = (x as i64).wrapping_sub(p.col);
+                let d2 = h.wrapping_add(dx.wrapping_mul(dx));
+                row_dist[x] = (d2 as f64).sqrt() as f32;
+                if NEAREST {
+                    row_nearest[x] = site;
+                }
+            }
+            continue;
+        }
+        let h = h as f32;
+        let mut x = start;
+        let mut dx0 = (x as i64).wrapping_sub(p.col) as f32;
+        loop {
+            for (d, lane) in row_dist[x..x + BLOCK].iter_mut().zip(LANES) {
+                let dx = dx0 + lane;
+                *d = (h + dx * dx).sqrt();
+            }
+            if NEAREST {
+                row_nearest[x..x + BLOCK].fill(site);
+            }
+            x += BLOCK;
+            if x >= end {
+                break;
+            }
+            dx0 += BLOCK as f32;
         }
     }
 }
@@ -616,6 +912,87 @@ mod tests {
                 let mask = random_mask(&mut rng, rows * cols, density);
                 check_against_brute_force(&mut edt, &mask, rows, cols);
             }
+        }
+    }
+
+    /// The bev stage's sector (a +-45 degree wedge from the middle of row 0) with rectangular
+    /// holes, at the product's 51x101 shape, both ways round.
+    #[test]
+    fn sector_masks_match_brute_force() {
+        let (rows, cols) = (51, 101);
+        let k = (cols / 2) as i64;
+        let mut rng = SplitMix64::new(0x5EC);
+        let mut edt = Edt::new();
+        for _ in 0..2 {
+            let mut eff: Vec<bool> = (0..rows * cols)
+                .map(|i| {
+                    let (x, y) = ((i / cols) as i64, (i % cols) as i64 - k);
+                    y.abs() <= x && x * x + y * y <= k * k
+                })
+                .collect();
+            for _ in 0..12 {
+                let (r0, c0, h, w) = (rng.below(rows), rng.below(cols), 1 + rng.below(8), 1 + rng.below(8));
+                for r in r0..(r0 + h).min(rows) {
+                    for c in c0..(c0 + w).min(cols) {
+                        eff[r * cols + c] = false;
+                    }
+                }
+            }
+            let not_eff: Vec<bool> = eff.iter().map(|e| !e).collect();
+            check_against_brute_force(&mut edt, &eff, rows, cols);
+            check_against_brute_force(&mut edt, &not_eff, rows, cols);
+        }
+    }
+
+    /// Every lane type of the vertical pass and both variants of the dominance filter: byte
+    /// distances up to 128 rows and beyond, 16-bit ones from 256 rows, 32-bit ones from 2^15.
+    #[test]
+    fn tall_grids_match_brute_force() {
+        let mut rng = SplitMix64::new(0x7A11);
+        let mut edt = Edt::new();
+        for &(rows, cols, density) in &[(129, 9, 0.05), (200, 13, 0.02), (255, 7, 0.3), (256, 5, 0.01), (700, 3, 0.005)] {
+            let mask = random_mask(&mut rng, rows * cols, density);
+            check_against_brute_force(&mut edt, &mask, rows, cols);
+        }
+        // Few sites far apart (the brute force stays cheap): 32-bit lanes.
+        for &(rows, cols) in &[(33_000, 1), (40_000, 2)] {
+            let mut mask = vec![false; rows * cols];
+            for _ in 0..3 {
+                mask[rng.below(rows * cols)] = true;
+            }
+            check_against_brute_force(&mut edt, &mask, rows, cols);
+        }
+        let mut wide = Edt { force_wide: true, ..Edt::new() };
+        let mask = random_mask(&mut rng, 300 * 4, 0.03);
+        check_against_brute_force(&mut wide, &mask, 300, 4);
+    }
+
+    #[test]
+    fn reciprocal_division_is_exact() {
+        let mut rng = SplitMix64::new(0xD1F);
+        for d in (2..5000u64).step_by(2) {
+            let m = reciprocal(d);
+            // Numerators up to the bound of the narrow mode, where `n d <= 2^64` holds.
+            let limit = (1u64 << 26).min(u64::MAX / d);
+            for n in [0, 1, d - 1, d, d + 1, limit - 1, limit, rng.next_u64() % limit, rng.next_u64() % (d * 3)] {
+                let q = ((u128::from(n) * u128::from(m)) >> 64) as u64;
+                assert_eq!(q, n / d, "{n} / {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn pack_bits_matches_flags() {
+        let mut rng = SplitMix64::new(0xB175);
+        for len in [0, 1, 7, 8, 9, 63, 64, 65, 101, 128, 201, 401] {
+            let flags: Vec<bool> = (0..len).map(|_| rng.chance(0.5)).collect();
+            let mut words = vec![u64::MAX; len / 64 + 1];
+            pack_bits(&flags, &mut words);
+            for (x, &f) in flags.iter().enumerate() {
+                assert_eq!((words[x / 64] >> (x % 64)) & 1 == 1, f);
+            }
+            let tail = len % 64;
+            assert_eq!(words[len / 64] >> tail, 0, "bits past the end");
         }
     }
 

@@ -9,6 +9,11 @@
 /// number of reachable cells. A `start` that is out of range or not passable reaches nothing
 /// (returns 0, `out` all false).
 ///
+/// Scanline fill: each maximal run of reachable cells of a row is marked in one pass, and the
+/// rows above and below are searched over the run widened by one cell on each side (diagonal
+/// moves), so the work is a few operations per cell plus a stack entry per run, instead of eight
+/// neighbour tests per cell.
+///
 /// # Panics
 /// If a slice length differs from `rows * cols`.
 pub fn reachable_from(passable: &[bool], rows: usize, cols: usize, start: usize, out: &mut [bool]) -> usize {
@@ -19,20 +24,39 @@ pub fn reachable_from(passable: &[bool], rows: usize, cols: usize, start: usize,
     if start >= cells || !passable[start] {
         return 0;
     }
-    let mut stack = vec![start];
-    out[start] = true;
-    let mut count = 1;
-    while let Some(i) = stack.pop() {
-        let (r, c) = (i / cols, i % cols);
-        for nr in r.saturating_sub(1)..=(r + 1).min(rows - 1) {
-            for nc in c.saturating_sub(1)..=(c + 1).min(cols - 1) {
-                let j = nr * cols + nc;
-                if passable[j] && !out[j] {
-                    out[j] = true;
-                    count += 1;
-                    stack.push(j);
-                }
+    // Pending searches: row, and the column range [lo, hi] in which to look for runs.
+    let mut stack: Vec<(usize, usize, usize)> = Vec::with_capacity(64);
+    let (r0, c0) = (start / cols, start % cols);
+    stack.push((r0, c0, c0));
+    let mut count = 0;
+    while let Some((r, lo, hi)) = stack.pop() {
+        let row_passable = &passable[r * cols..(r + 1) * cols];
+        let row_out = &mut out[r * cols..(r + 1) * cols];
+        let mut c = lo;
+        while c <= hi {
+            if !row_passable[c] || row_out[c] {
+                c += 1;
+                continue;
             }
+            // A new run through c: widen it to both sides, mark it.
+            let mut first = c;
+            while first > 0 && row_passable[first - 1] && !row_out[first - 1] {
+                first -= 1;
+            }
+            let mut last = c;
+            while last + 1 < cols && row_passable[last + 1] && !row_out[last + 1] {
+                last += 1;
+            }
+            row_out[first..=last].fill(true);
+            count += last + 1 - first;
+            let (wide_lo, wide_hi) = (first.saturating_sub(1), (last + 1).min(cols - 1));
+            if r > 0 {
+                stack.push((r - 1, wide_lo, wide_hi));
+            }
+            if r + 1 < rows {
+                stack.push((r + 1, wide_lo, wide_hi));
+            }
+            c = last + 2;
         }
     }
     count
@@ -40,6 +64,10 @@ pub fn reachable_from(passable: &[bool], rows: usize, cols: usize, start: usize,
 
 /// 3x3 (8-neighbour) binary dilation: `out[i]` is true when `mask` is true at `i` or at one of its
 /// in-grid neighbours.
+///
+/// Separable, without a scratch grid: a vertical 3-tall OR of the rows into `out`, then a
+/// horizontal 3-wide OR of each row in place (through one row buffer); both loops are
+/// branch-free, so they vectorise.
 ///
 /// # Panics
 /// If a slice length differs from `rows * cols`.
@@ -50,32 +78,32 @@ pub fn dilate8(mask: &[bool], rows: usize, cols: usize, out: &mut [bool]) {
     if cells == 0 {
         return;
     }
-    // Separable: a horizontal 3-wide OR per row, then a vertical 3-tall OR of those rows.
-    let mut horizontal = vec![false; cells];
-    for (src, dst) in mask.chunks_exact(cols).zip(horizontal.chunks_exact_mut(cols)) {
-        dilate_row3(src, dst);
-    }
     for r in 0..rows {
-        let first = r.saturating_sub(1);
-        let last = (r + 1).min(rows - 1);
         let dst = &mut out[r * cols..(r + 1) * cols];
-        dst.copy_from_slice(&horizontal[first * cols..(first + 1) * cols]);
-        for src_row in first + 1..=last {
-            let src = &horizontal[src_row * cols..(src_row + 1) * cols];
-            for (d, &s) in dst.iter_mut().zip(src) {
-                *d |= s;
-            }
+        let (above, below) = (r.saturating_sub(1), (r + 1).min(rows - 1));
+        let (a, m, b) = (&mask[above * cols..(above + 1) * cols], &mask[r * cols..(r + 1) * cols], &mask[below * cols..(below + 1) * cols]);
+        for (((d, &x), &y), &z) in dst.iter_mut().zip(a).zip(m).zip(b) {
+            *d = x | y | z;
         }
+    }
+    let mut row = vec![false; cols];
+    for dst in out.chunks_exact_mut(cols) {
+        row.copy_from_slice(dst);
+        dilate_row3(&row, dst);
     }
 }
 
-/// `dst[c] = src[c-1] | src[c] | src[c+1]` within the row.
+/// `dst[c] = src[c-1] | src[c] | src[c+1]` within the row (`dst.len() == src.len()`).
 fn dilate_row3(src: &[bool], dst: &mut [bool]) {
     let n = src.len();
-    for c in 0..n {
-        let left = c > 0 && src[c - 1];
-        let right = c + 1 < n && src[c + 1];
-        dst[c] = left | src[c] | right;
+    if n < 2 {
+        dst.copy_from_slice(src);
+        return;
+    }
+    dst[0] = src[0] | src[1];
+    dst[n - 1] = src[n - 2] | src[n - 1];
+    for (((d, &l), &m), &r) in dst[1..n - 1].iter_mut().zip(&src[..n - 2]).zip(&src[1..n - 1]).zip(&src[2..]) {
+        *d = l | m | r;
     }
 }
 

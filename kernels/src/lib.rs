@@ -8,8 +8,9 @@
 //! - [`edt`]: Euclidean distance transform with a nearest-site map, exact integer squared
 //!   distances, deterministic tie-breaking.
 //! - [`dijkstra`]: 8-connected single-source shortest paths with a bucket queue whose distances
-//!   are bit-identical to a textbook binary-heap Dijkstra using the same [`dijkstra::edge_weight`].
-//! - [`grid`]: 8-connected flood fill and 3x3 binary dilation.
+//!   are bit-identical to a textbook binary-heap Dijkstra using the same [`dijkstra::edge_weight`]
+//!   (a grid is prepared once for runs from several goals).
+//! - [`grid`]: 8-connected flood fill (scanline) and 3x3 binary dilation.
 //! - [`raster`]: scanline triangle rasterisation onto cell centres with barycentric weights.
 
 pub mod dijkstra;

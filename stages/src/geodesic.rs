@@ -122,7 +122,8 @@ fn reject(bev: &BevRow, split: &str, candidate: u16, reason: ReasonCode, message
     }
 }
 
-/// M_eff, the safety cost map and the set reachable from the agent cell.
+/// M_eff, the safety cost map and the set reachable from the agent cell; the Dijkstra grid of
+/// the frame (validated and padded once for all its slots).
 fn prepare_frame(bev: &BevRow, g: &RasterGeometry, cfg: &GeodesicConfig, s: &mut GeodesicScratch) {
     let n = g.cells();
     s.eff.clear();
@@ -133,6 +134,9 @@ fn prepare_frame(bev: &BevRow, g: &RasterGeometry, cfg: &GeodesicConfig, s: &mut
     s.reach.resize(n, false);
     let agent = g.idx(bev.agent_row as usize, bev.agent_col as usize);
     reachable_from(&s.eff, g.rows, g.cols, agent, &mut s.reach);
+    // Costs are >= 1 and finite by construction, so this cannot fail; if it did (a bug), every
+    // `run_from` of the frame fails, which `dijkstra_from` handles.
+    let _ = s.dijkstra.prepare(&s.eff, &s.cost, g.rows, g.cols, g.res_m as f32);
 }
 
 /// The reachable cell nearest an ego point (ties: lowest row, then column), with its distance.
@@ -199,9 +203,9 @@ fn dijkstra_from(goal: usize, g: &RasterGeometry, s: &mut GeodesicScratch) -> So
     let n = g.cells();
     let mut d_w = vec![f32::INFINITY; n];
     let mut pred = vec![PRED_NONE; n];
-    // Costs are >= 1 and finite by construction, so the solver cannot fail; a failure would be a
-    // bug, and leaves every cell unreachable rather than panicking.
-    if s.dijkstra.run(&s.eff, &s.cost, g.rows, g.cols, g.res_m as f32, goal, &mut d_w, &mut pred, &mut s.settled).is_err() {
+    // On the frame's prepared grid the solver fails only for an impassable goal (or a bug), and
+    // a failure leaves every cell unreachable rather than panicking.
+    if s.dijkstra.run_from(goal, &mut d_w, &mut pred, &mut s.settled).is_err() {
         d_w.iter_mut().for_each(|d| *d = f32::INFINITY);
         pred.iter_mut().for_each(|p| *p = PRED_NONE);
         s.settled.clear();
