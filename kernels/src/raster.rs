@@ -38,13 +38,17 @@ struct Edge {
     dc: f64,
     /// +1 when the triangle lies where `E >= 0`, -1 when it lies where `E <= 0`.
     inside_sign: f64,
+    /// `dc / dr` (0 when `dr` is 0): the analytic crossing of a row, only a starting guess.
+    slope: f64,
 }
 
 impl Edge {
     /// Canonical edge of `a -> b` and the sign relating it to the traversal direction.
     fn canonical(a: [f64; 2], b: [f64; 2]) -> (Self, f64) {
         let (p0, p1, traversal) = if (a[0], a[1]) <= (b[0], b[1]) { (a, b, 1.0) } else { (b, a, -1.0) };
-        let edge = Self { r0: p0[0], c0: p0[1], dr: p1[0] - p0[0], dc: p1[1] - p0[1], inside_sign: 0.0 };
+        let (dr, dc) = (p1[0] - p0[0], p1[1] - p0[1]);
+        let slope = if dr == 0.0 { 0.0 } else { dc / dr };
+        let edge = Self { r0: p0[0], c0: p0[1], dr, dc, inside_sign: 0.0, slope };
         (edge, traversal)
     }
 
@@ -61,13 +65,10 @@ impl Edge {
         self.value_in_row(self.row_term(r), c)
     }
 
-    /// Inner side or on the line; written so that `-0.0` counts as on the line.
+    /// Inner side or on the line (`-0.0` counts as on it). Multiplying by the sign (+-1) is exact,
+    /// and branch-free: the sign differs from edge to edge, which a predictor cannot learn.
     fn is_inside(&self, value: f64) -> bool {
-        if self.inside_sign > 0.0 {
-            value >= 0.0
-        } else {
-            value <= 0.0
-        }
+        self.inside_sign * value >= 0.0
     }
 }
 
@@ -173,7 +174,7 @@ impl Triangle {
                 }
                 continue;
             }
-            let crossing = e.c0 + e.dc * (r - e.r0) / e.dr;
+            let crossing = e.c0 + (r - e.r0) * e.slope;
             if e.inside_sign * e.dr > 0.0 {
                 // Value increases with the column: the inside is a right half-line.
                 lo = first_true_near(lo, hi, crossing, inside_at);

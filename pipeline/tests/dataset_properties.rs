@@ -120,6 +120,9 @@ fn distances_are_ordered(b: &Built) {
     let g = &b.ctx.geometry;
     for geo in b.geo.iter().step_by(3) {
         let (gx, gy) = g.center(geo.goal_row as usize, geo.goal_col as usize);
+        let max_dw = geo.d_w.iter().copied().filter(|d| d.is_finite()).fold(0f32, f32::max);
+        assert_eq!(geo.b_obs, geo.w_g * max_dw + 1.0, "b_obs = w_g max finite D_w + 1");
+        assert_eq!(geo.reachable_cells as usize, geo.d_w.iter().filter(|d| d.is_finite()).count());
         for i in 0..g.cells() {
             let (dw, dm) = (geo.d_w[i], geo.d_m[i]);
             if !dw.is_finite() {

@@ -72,13 +72,17 @@ pub struct FieldScratch {
     edt: Edt,
 }
 
-/// A reachable cell and its reachable axis neighbours (`None` where off the raster or not
-/// reachable): previous/next row (x_fwd) and previous/next column (y_lft).
+/// A reachable cell with its gradient stencil: along each axis (rows = x_fwd, columns = y_lft)
+/// the component is `(d_w[b] - d_w[a]) * scale`, central over the two reachable neighbours
+/// (`scale` = 1 / (2 res)), one-sided with the cell itself where one neighbour is reachable
+/// (1 / res), and `scale` = 0 where none is (the predecessor direction is used instead).
 #[derive(Debug, Clone, Copy)]
 struct Stencil {
     i: u32,
-    row: [Option<u32>; 2],
-    col: [Option<u32>; 2],
+    row: [u32; 2],
+    col: [u32; 2],
+    row_scale: f32,
+    col_scale: f32,
 }
 
 impl FieldScratch {
@@ -93,11 +97,12 @@ impl FieldScratch {
         self.escape.clear();
         self.escape.resize(2 * n, 0.0);
         self.stencils.clear();
+        let inv_res = (1.0 / g.res_m) as f32;
         for r in 0..g.rows {
             for c in 0..g.cols {
                 let i = r * g.cols + c;
                 if self.reach[i] {
-                    self.stencils.push(self.stencil(g, r, c));
+                    self.stencils.push(self.stencil(g, r, c, inv_res));
                 } else if self.nearest[i] != u32::MAX {
                     let site = self.nearest[i] as usize;
                     let (dx, dy) = ((site / g.cols) as f32 - r as f32, (site % g.cols) as f32 - c as f32);
@@ -110,25 +115,18 @@ impl FieldScratch {
         self.cached_reach.clone_from(&self.reach);
     }
 
-    fn stencil(&self, g: &RasterGeometry, r: usize, c: usize) -> Stencil {
+    fn stencil(&self, g: &RasterGeometry, r: usize, c: usize, inv_res: f32) -> Stencil {
         let i = r * g.cols + c;
-        let at = |ok: bool, j: usize| (ok && self.reach[j]).then_some(j as u32);
-        Stencil {
-            i: i as u32,
-            row: [at(r > 0, i.wrapping_sub(g.cols)), at(r + 1 < g.rows, i + g.cols)],
-            col: [at(c > 0, i.wrapping_sub(1)), at(c + 1 < g.cols, i + 1)],
-        }
-    }
-}
-
-/// One component of grad D_w at a cell from its reachable neighbours on that axis: central where
-/// both are reachable, one-sided where one is, `None` where neither is.
-fn axis_gradient(d_w: &[f32], center: usize, nb: [Option<u32>; 2], inv_res: f32) -> Option<f32> {
-    match nb {
-        [Some(a), Some(b)] => Some(0.5 * (d_w[b as usize] - d_w[a as usize]) * inv_res),
-        [None, Some(b)] => Some((d_w[b as usize] - d_w[center]) * inv_res),
-        [Some(a), None] => Some((d_w[center] - d_w[a as usize]) * inv_res),
-        [None, None] => None,
+        let reachable = |ok: bool, j: usize| (ok && self.reach[j]).then_some(j);
+        let axis = |prev: Option<usize>, next: Option<usize>| match (prev, next) {
+            (Some(a), Some(b)) => ([a as u32, b as u32], 0.5 * inv_res),
+            (None, Some(b)) => ([i as u32, b as u32], inv_res),
+            (Some(a), None) => ([a as u32, i as u32], inv_res),
+            (None, None) => ([i as u32, i as u32], 0.0),
+        };
+        let (row, row_scale) = axis(reachable(r > 0, i.wrapping_sub(g.cols)), reachable(r + 1 < g.rows, i + g.cols));
+        let (col, col_scale) = axis(reachable(c > 0, i.wrapping_sub(1)), reachable(c + 1 < g.cols, i + 1));
+        Stencil { i: i as u32, row, col, row_scale, col_scale }
     }
 }
 
@@ -141,27 +139,24 @@ pub fn velocity_field(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, 
     let mut v: Vec<f32> = s.escape.iter().map(|e| esc * e).collect();
     let inv_norm = (1.0 / cfg.v_norm) as f32;
     let eps = cfg.epsilon as f32;
-    let inv_res = (1.0 / g.res_m) as f32;
+    let (d_w, d_m, pred) = (&geo.d_w[..], &geo.d_m[..], &geo.pred[..]);
     for st in &s.stencils {
         let i = st.i as usize;
-        let gx = axis_gradient(&geo.d_w, i, st.row, inv_res);
-        let gy = axis_gradient(&geo.d_w, i, st.col, inv_res);
-        let u = match (gx, gy) {
-            (Some(gx), Some(gy)) => {
-                let (gx, gy) = (geo.w_g * gx, geo.w_g * gy);
-                let norm = (gx * gx + gy * gy).sqrt();
-                if norm <= eps {
-                    predecessor_direction(geo.pred[i])
-                } else {
-                    let inv = -1.0 / (norm + eps);
-                    [gx * inv, gy * inv]
-                }
-            }
-            _ => predecessor_direction(geo.pred[i]),
+        let at = |j: u32| d_w.get(j as usize).copied().unwrap_or(0.0);
+        let gx = geo.w_g * ((at(st.row[1]) - at(st.row[0])) * st.row_scale);
+        let gy = geo.w_g * ((at(st.col[1]) - at(st.col[0])) * st.col_scale);
+        let norm = (gx * gx + gy * gy).sqrt();
+        let u = if st.row_scale == 0.0 || st.col_scale == 0.0 || norm <= eps {
+            predecessor_direction(pred.get(i).copied().unwrap_or(PRED_NONE))
+        } else {
+            let inv = -1.0 / (norm + eps);
+            [gx * inv, gy * inv]
         };
-        let scale = geo.d_m[i] * inv_norm;
-        v[2 * i] = scale * u[0];
-        v[2 * i + 1] = scale * u[1];
+        let scale = d_m.get(i).copied().unwrap_or(0.0) * inv_norm;
+        if let Some(out) = v.get_mut(2 * i..2 * i + 2) {
+            out[0] = scale * u[0];
+            out[1] = scale * u[1];
+        }
     }
     v
 }

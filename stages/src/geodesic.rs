@@ -141,12 +141,42 @@ fn prepare_frame(bev: &BevRow, g: &RasterGeometry, cfg: &GeodesicConfig, s: &mut
 
 /// The reachable cell nearest an ego point (ties: lowest row, then column), with its distance.
 fn nearest_reachable(p: [f64; 2], g: &RasterGeometry, reach: &[bool]) -> Option<(usize, f64)> {
+    nearest_reachable_in(p, g, reach, 0..g.rows, 0..g.cols)
+}
+
+/// [`nearest_reachable`] if that cell is within `radius_m` of `p`. It lies in the window of rows
+/// and columns whose centres are within the radius (plus a cell), as does every cell tied with
+/// it, so a row-major scan of the window finds the same cell as a scan of the whole raster.
+fn nearest_reachable_within(p: [f64; 2], g: &RasterGeometry, reach: &[bool], radius_m: f64) -> Option<(usize, f64)> {
+    let span = |centre_cells: f64, len: usize| {
+        let lo = (centre_cells - radius_m / g.res_m - 1.0).floor().clamp(0.0, len as f64) as usize;
+        let hi = (centre_cells + radius_m / g.res_m + 2.0).ceil().clamp(0.0, len as f64) as usize;
+        lo..hi
+    };
+    let rows = span(p[0] / g.res_m, g.rows);
+    let cols = span(p[1] / g.res_m + g.k as f64, g.cols);
+    nearest_reachable_in(p, g, reach, rows, cols).filter(|&(_, d)| d <= radius_m)
+}
+
+fn nearest_reachable_in(
+    p: [f64; 2],
+    g: &RasterGeometry,
+    reach: &[bool],
+    rows: std::ops::Range<usize>,
+    cols: std::ops::Range<usize>,
+) -> Option<(usize, f64)> {
     let mut best: Option<(f64, usize)> = None;
-    for (i, _) in reach.iter().enumerate().filter(|(_, &r)| r) {
-        let (x, y) = g.center(i / g.cols, i % g.cols);
-        let d2 = (x - p[0]).powi(2) + (y - p[1]).powi(2);
-        if best.is_none_or(|b| d2 < b.0) {
-            best = Some((d2, i));
+    for r in rows {
+        for c in cols.clone() {
+            let i = g.idx(r, c);
+            if !reach[i] {
+                continue;
+            }
+            let (x, y) = g.center(r, c);
+            let d2 = (x - p[0]).powi(2) + (y - p[1]).powi(2);
+            if best.is_none_or(|b| d2 < b.0) {
+                best = Some((d2, i));
+            }
         }
     }
     best.map(|(d2, i)| (i, d2.sqrt()))
@@ -184,8 +214,12 @@ pub fn anchor_goal(cand: &SlotRow, g: &RasterGeometry, reach: &[bool]) -> usize 
 
 fn alternative_goal(cand: &SlotRow, g: &RasterGeometry, reach: &[bool], radius_m: f64) -> Result<usize, String> {
     let goal = cand.goal_ego.map(f64::from);
+    let limit_m = radius_m + 1e-9;
+    if let Some((i, _)) = nearest_reachable_within(goal, g, reach, limit_m) {
+        return Ok(i);
+    }
     match nearest_reachable(goal, g, reach) {
-        Some((i, d)) if d <= radius_m + 1e-9 => Ok(i),
+        Some((i, d)) if d <= limit_m => Ok(i),
         Some((_, d)) => {
             Err(format!("goal ({:.2}, {:.2}) m is {d:.2} m from the nearest reachable cell (limit {radius_m} m)", goal[0], goal[1]))
         }
@@ -236,7 +270,8 @@ fn solve_slot(
         sol = dijkstra_from(goal, g, s);
     }
     let w_g = cfg.w_g as f32;
-    let max_dw = sol.d_w.iter().copied().filter(|d| d.is_finite()).fold(0f32, f32::max);
+    // The settled cells are exactly the finite ones.
+    let max_dw = s.settled.iter().filter_map(|&i| sol.d_w.get(i as usize)).copied().fold(0f32, f32::max);
     GeodesicRow {
         episode_id: bev.episode_id.clone(),
         frame_idx: bev.frame_idx,
@@ -257,5 +292,38 @@ fn solve_slot(
         d_w: sol.d_w,
         d_m: sol.d_m,
         pred: sol.pred,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn splitmix(state: &mut u64) -> u64 {
+        *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = *state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    #[test]
+    fn windowed_nearest_agrees_with_the_full_scan() {
+        let g = RasterGeometry::new(2.0, 0.1, std::f64::consts::FRAC_PI_2, 2.0).unwrap();
+        let mut state = 7u64;
+        let mut unit = || (splitmix(&mut state) >> 11) as f64 / (1u64 << 53) as f64;
+        for trial in 0..2000 {
+            let density = [0.0, 0.002, 0.02, 0.3, 1.0][trial % 5];
+            let reach: Vec<bool> = (0..g.cells()).map(|_| unit() < density).collect();
+            // Points on cell centres and edges (ties), inside and beyond the raster.
+            let p = if trial % 3 == 0 {
+                [(unit() * 24.0).round() * 0.05 - 0.1, (unit() * 88.0).round() * 0.05 - 2.2]
+            } else {
+                [unit() * 2.6 - 0.3, unit() * 4.6 - 2.3]
+            };
+            let radius_m = [0.0, 0.05, 0.1, 0.5, 3.0][trial % 7 % 5] + 1e-9;
+            let expected = nearest_reachable(p, &g, &reach).filter(|&(_, d)| d <= radius_m);
+            assert_eq!(nearest_reachable_within(p, &g, &reach, radius_m), expected, "{p:?} r {radius_m}");
+        }
     }
 }
