@@ -193,6 +193,13 @@ pub fn triangle_covers_point(v: [[f64; 2]; 3], p: [f64; 2]) -> Option<[f64; 3]> 
     Triangle::new(v)?.covers(p[0], p[1])
 }
 
+/// `x.floor()` for `x` within the `i64` range, without the libm call that `f64::floor` becomes
+/// on baseline x86-64 (no SSE4.1 rounding instruction).
+fn floor_in_range(x: f64) -> i64 {
+    let truncated = x as i64;
+    truncated - i64::from(truncated as f64 > x)
+}
+
 /// Smallest `c` in `[lo, hi]` with `pred(c)`, or `hi + 1` if none, for `pred` monotone
 /// (false then true). Gallops from `guess` (clamped; NaN means `lo`), so the cost is logarithmic in
 /// the guess error, O(1) when the analytic guess is right to within a few cells.
@@ -200,7 +207,15 @@ fn first_true_near(lo: i64, hi: i64, guess: f64, pred: impl Fn(i64) -> bool) -> 
     if lo > hi {
         return hi + 1;
     }
-    let start = if guess.is_nan() { lo } else { guess.floor().clamp(lo as f64, hi as f64) as i64 };
+    let start = if guess.is_nan() { lo } else { floor_in_range(guess.clamp(lo as f64, hi as f64)) };
+    // Fast path, without a data-dependent branch: when the guess is right to within a cell (the
+    // usual case), the answer is `start` or `start + 1`, decided by `pred(start)`.
+    if lo < start && start < hi {
+        let (before, at, after) = (pred(start - 1), pred(start), pred(start + 1));
+        if !before && after {
+            return start + i64::from(!at);
+        }
+    }
     // Bracket: `below` is false (or lo - 1), `above` is true (or hi + 1).
     let (mut below, mut above);
     let mut step = 1i64;
@@ -567,6 +582,16 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn floor_in_range_matches_floor() {
+        let mut rng = SplitMix64::new(5);
+        let specials = [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.999_999_999, -2.000_000_001, 1e15, -1e15];
+        let randoms = (0..10_000).map(|_| rng.range_f64(-3000.0, 3000.0));
+        for x in specials.into_iter().chain(randoms) {
+            assert_eq!(floor_in_range(x), x.floor() as i64, "{x}");
         }
     }
 

@@ -176,6 +176,7 @@ fn rasterize_free(pose: &Pose, nav: &NavIndex, ctx: &BevContext, s: &mut BevScra
     let floor_y = pose.position[1];
     let tol = ctx.cfg.height_tolerance_m;
     let inv_res = 1.0 / g.res_m;
+    let ego_from_world = pose.ego_from_world_basis();
     for &t in &s.tris {
         let tri = &nav.triangles[t as usize];
         let heights = tri.map(|v| v[1] - floor_y);
@@ -183,7 +184,7 @@ fn rasterize_free(pose: &Pose, nav: &NavIndex, ctx: &BevContext, s: &mut BevScra
             continue;
         }
         let cells = tri.map(|v| {
-            let e = pose.ego_from_world(v);
+            let e = ego_from_world.apply(v);
             [e[0] * inv_res, e[1] * inv_res + g.k as f64]
         });
         if outside_raster(&cells, g) {
@@ -195,11 +196,15 @@ fn rasterize_free(pose: &Pose, nav: &NavIndex, ctx: &BevContext, s: &mut BevScra
         let flat = heights.iter().all(|h| h.abs() <= tol);
         let plane = HeightPlane::new(&cells, &heights);
         cofls_kernels::raster::triangle_row_spans(cells, g.rows, g.cols, |r, c_lo, c_hi| {
-            let row = &mut free[r * g.cols..(r + 1) * g.cols];
-            for (c, cell) in row.iter_mut().enumerate().take(c_hi + 1).skip(c_lo) {
-                if flat || plane.as_ref().is_some_and(|p| p.at(r as f64, c as f64).abs() <= tol) {
-                    *cell = true;
+            let Some(span) = free.get_mut(r * g.cols + c_lo..=r * g.cols + c_hi) else { return };
+            match (flat, &plane) {
+                (true, _) => span.fill(true),
+                (false, Some(p)) => {
+                    for (c, cell) in (c_lo..).zip(span.iter_mut()) {
+                        *cell |= p.at(r as f64, c as f64).abs() <= tol;
+                    }
                 }
+                (false, None) => {}
             }
         });
     }

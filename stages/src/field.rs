@@ -70,6 +70,8 @@ pub struct FieldScratch {
     nearest: Vec<u32>,
     dist: Vec<f32>,
     edt: Edt,
+    /// The field being computed (f32, interleaved).
+    v: Vec<f32>,
 }
 
 /// A reachable cell with its gradient stencil: along each axis (rows = x_fwd, columns = y_lft)
@@ -86,10 +88,8 @@ struct Stencil {
 }
 
 impl FieldScratch {
+    /// Escape directions and stencils for `self.reach`.
     fn update_for_reach(&mut self, g: &RasterGeometry) {
-        if self.cached_reach == self.reach {
-            return;
-        }
         let n = g.cells();
         self.nearest.resize(n, u32::MAX);
         self.dist.resize(n, 0.0);
@@ -132,14 +132,30 @@ impl FieldScratch {
 
 /// The velocity field of one slot, in f32 (components interleaved (v_fwd, v_lft)).
 pub fn velocity_field(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) -> Vec<f32> {
-    s.reach.clear();
-    s.reach.extend(geo.d_w.iter().map(|d| d.is_finite()));
-    s.update_for_reach(g);
+    fill_velocity_field(geo, g, cfg, s);
+    s.v.clone()
+}
+
+/// Whether the finite cells of `d_w` are exactly `reach` (without early exit, so it vectorises:
+/// consecutive slots of a frame share their reachable set, and this is checked for every slot).
+fn same_reachable_set(d_w: &[f32], reach: &[bool]) -> bool {
+    d_w.len() == reach.len() && d_w.iter().zip(reach).fold(0u8, |diff, (d, &r)| diff | u8::from(d.is_finite() != r)) == 0
+}
+
+/// [`velocity_field`] into `s.v`.
+fn fill_velocity_field(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) {
+    if !same_reachable_set(&geo.d_w, &s.cached_reach) {
+        s.reach.clear();
+        s.reach.extend(geo.d_w.iter().map(|d| d.is_finite()));
+        s.update_for_reach(g);
+    }
     let esc = cfg.escape_speed as f32;
-    let mut v: Vec<f32> = s.escape.iter().map(|e| esc * e).collect();
+    s.v.clear();
+    s.v.extend(s.escape.iter().map(|e| esc * e));
     let inv_norm = (1.0 / cfg.v_norm) as f32;
     let eps = cfg.epsilon as f32;
     let (d_w, d_m, pred) = (&geo.d_w[..], &geo.d_m[..], &geo.pred[..]);
+    let v = &mut s.v;
     for st in &s.stencils {
         let i = st.i as usize;
         let at = |j: u32| d_w.get(j as usize).copied().unwrap_or(0.0);
@@ -158,7 +174,6 @@ pub fn velocity_field(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, 
             out[1] = scale * u[1];
         }
     }
-    v
 }
 
 /// Unit step from a cell toward its predecessor, as (v_fwd, v_lft); zero at the goal.
@@ -173,12 +188,12 @@ fn predecessor_direction(pred: u8) -> [f32; 2] {
 
 /// The stored `fields` row of a slot.
 pub fn field_row(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) -> FieldRow {
-    let v = velocity_field(geo, g, cfg, s);
+    fill_velocity_field(geo, g, cfg, s);
     let field = match cfg.dtype {
-        StoredDtype::F32 => FieldValues::F32(v),
+        StoredDtype::F32 => FieldValues::F32(s.v.clone()),
         StoredDtype::F16 => {
-            let mut h = vec![f16::ZERO; v.len()];
-            h.convert_from_f32_slice(&v);
+            let mut h = vec![f16::ZERO; s.v.len()];
+            h.convert_from_f32_slice(&s.v);
             FieldValues::F16(h)
         }
     };

@@ -21,15 +21,36 @@ impl Pose {
 
     /// Ego (x_fwd, y_lft) of a world point (its height is ignored).
     pub fn ego_from_world(&self, p: [f64; 3]) -> [f64; 2] {
-        let d = [p[0] - self.position[0], p[2] - self.position[2]];
-        let (f, l) = (self.forward_xz(), self.left_xz());
-        [d[0] * f[0] + d[1] * f[1], d[0] * l[0] + d[1] * l[1]]
+        self.ego_from_world_basis().apply(p)
+    }
+
+    /// The transform of [`Pose::ego_from_world`] with its sines and cosines evaluated once, for
+    /// callers that transform many points.
+    pub fn ego_from_world_basis(&self) -> EgoFromWorld {
+        EgoFromWorld { origin_xz: [self.position[0], self.position[2]], forward_xz: self.forward_xz(), left_xz: self.left_xz() }
     }
 
     /// World XZ of an ego point.
     pub fn world_xz_from_ego(&self, e: [f64; 2]) -> [f64; 2] {
         let (f, l) = (self.forward_xz(), self.left_xz());
         [self.position[0] + e[0] * f[0] + e[1] * l[0], self.position[2] + e[0] * f[1] + e[1] * l[1]]
+    }
+}
+
+/// World-to-ego transform of a pose (see [`Pose::ego_from_world_basis`]).
+#[derive(Debug, Clone, Copy)]
+pub struct EgoFromWorld {
+    origin_xz: [f64; 2],
+    forward_xz: [f64; 2],
+    left_xz: [f64; 2],
+}
+
+impl EgoFromWorld {
+    /// Ego (x_fwd, y_lft) of a world point (its height is ignored).
+    pub fn apply(&self, p: [f64; 3]) -> [f64; 2] {
+        let d = [p[0] - self.origin_xz[0], p[2] - self.origin_xz[1]];
+        let (f, l) = (self.forward_xz, self.left_xz);
+        [d[0] * f[0] + d[1] * f[1], d[0] * l[0] + d[1] * l[1]]
     }
 }
 
