@@ -18,7 +18,7 @@ use crate::config::{Config, ResolvedConfig};
 use crate::error::PipelineError;
 use crate::registry::stage_def;
 use crate::store::OutputLayout;
-use crate::work::{rows, ShardWork};
+use crate::work::{rows, RunContext, ShardWork};
 
 pub struct BenchOptions {
     /// Where the bundle and the bench builds live (reused between runs).
@@ -32,6 +32,8 @@ pub struct BenchOptions {
     /// The `cofls` executable, for whole-build runs in child processes.
     pub exe: PathBuf,
     pub whole_builds: bool,
+    /// Timed passes of stages 3-6 per shard (the fastest counts).
+    pub rounds: usize,
 }
 
 #[derive(Debug, Clone, Default, Serialize)]
@@ -137,7 +139,7 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport, PipelineError> {
     let mut report = BenchReport { bundle: bundle.display().to_string(), kernels: Vec::new(), builds: Vec::new() };
     for &res in &opts.resolutions_m {
         for &t in &opts.threads {
-            report.kernels.push(kernel_run(&bundle, &opts.work, res, t)?);
+            report.kernels.push(kernel_run(&bundle, &opts.work, res, t, opts.rounds)?);
         }
     }
     for &res in opts.resolutions_m.iter().filter(|_| opts.whole_builds) {
@@ -156,17 +158,16 @@ fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
 }
 
 /// Stages 3-6 shard by shard in memory, each stage timed over whole shards in a pool of
-/// `threads` workers.
-fn kernel_run(bundle: &Path, work: &Path, res_m: f64, threads: usize) -> Result<KernelRun, PipelineError> {
+/// `threads` workers. Each shard's stages run `rounds` times and each stage counts with its
+/// fastest round (on a shared machine the minimum is the figure least disturbed by neighbours).
+fn kernel_run(bundle: &Path, work: &Path, res_m: f64, threads: usize, rounds: usize) -> Result<KernelRun, PipelineError> {
     let out = OutputLayout::new(work.join("kernel-scratch"));
     let (run, shards) = prepare(bundle, &out, res_config(res_m)?, "stat-cache.json")?;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| PipelineError::Build(e.to_string()))?;
     let (ingest, expand) = (stage_def("ingest"), stage_def("expand"));
     let (Some(ingest), Some(expand)) = (ingest, expand) else { return Err(PipelineError::Build("registry lacks ingest/expand".into())) };
-    let cfg = run.config.get();
-    let g = &run.tables.geometry;
     let mut times = StageTimes::default();
-    let (mut frames, mut slots_total, mut eff_sum) = (0usize, 0usize, 0f64);
+    let mut totals = ShardCounts::default();
     for shard in &shards {
         let mut w = ShardWork::new(&run, shard);
         pool.install(|| -> Result<(), PipelineError> {
@@ -174,52 +175,95 @@ fn kernel_run(bundle: &Path, work: &Path, res_m: f64, threads: usize) -> Result<
             (expand.run)(&mut w)?;
             Ok(())
         })?;
-        let (fr, obs, slots) = (rows(&w.data.frames), rows(&w.data.obs), rows(&w.data.slots));
-        let bevs: Vec<BevRow> = timed(&mut times.bev_s, || {
-            pool.install(|| {
-                fr.par_iter()
-                    .zip(obs)
-                    .map_init(BevScratch::default, |s, (f, o)| {
-                        let scene = run.scenes.get(&run.index.layout, &f.scene).ok()?;
-                        bev_frame(f, &o.depth_mm, &scene.nav, &run.bev, s).ok()
-                    })
-                    .flatten()
-                    .collect()
-            })
-        });
-        let groups = slot_groups(slots);
-        let geo: Vec<GeodesicRow> = timed(&mut times.geodesic_s, || {
-            pool.install(|| {
-                bevs.par_iter()
-                    .map_init(GeodesicScratch::default, |s, b| {
-                        let cands = groups.get(&(b.episode_id.as_str(), b.frame_idx)).map_or(&[][..], |r| &slots[r.clone()]);
-                        geodesic_frame(b, cands, "", cfg.expand.k_slots, g, &cfg.geodesic, s).rows
-                    })
-                    .flatten()
-                    .collect()
-            })
-        });
-        let n_fields = timed(&mut times.field_s, || {
-            pool.install(|| geo.par_iter().map_init(FieldScratch::default, |s, x| field_row(x, g, &cfg.field, s)).count())
-        });
-        let n_targets =
-            timed(&mut times.targets_s, || pool.install(|| geo.par_iter().map(|x| target_row(x, "", 1, g, &cfg.targets)).count()));
-        debug_assert_eq!(n_fields, n_targets);
-        frames += bevs.len();
-        slots_total += geo.len();
-        eff_sum += bevs.iter().map(|b| f64::from(b.n_eff) / g.cells() as f64).sum::<f64>();
+        let mut best: Option<StageTimes> = None;
+        let mut counts = ShardCounts::default();
+        for _ in 0..rounds.max(1) {
+            let (t, c) = pool.install(|| time_stages(&run, &w));
+            best = Some(best.map_or(t.clone(), |b| b.min(&t)));
+            counts = c;
+        }
+        times.add(&best.unwrap_or_default());
+        totals.add(&counts);
     }
-    let per_s = slots_total as f64 / times.total_s().max(1e-9);
+    let per_s = totals.slots as f64 / times.total_s().max(1e-9);
     Ok(KernelRun {
         res_m,
         threads,
-        frames,
-        frame_slots: slots_total,
-        mean_eff_fraction: eff_sum / frames.max(1) as f64,
+        frames: totals.frames,
+        frame_slots: totals.slots,
+        mean_eff_fraction: totals.eff_fraction_sum / totals.frames.max(1) as f64,
         frame_slots_per_s: per_s,
         frame_slots_per_s_per_thread: per_s / threads as f64,
         times,
     })
+}
+
+#[derive(Debug, Default)]
+struct ShardCounts {
+    frames: usize,
+    slots: usize,
+    eff_fraction_sum: f64,
+}
+
+impl ShardCounts {
+    fn add(&mut self, o: &ShardCounts) {
+        self.frames += o.frames;
+        self.slots += o.slots;
+        self.eff_fraction_sum += o.eff_fraction_sum;
+    }
+}
+
+impl StageTimes {
+    fn add(&mut self, o: &StageTimes) {
+        self.bev_s += o.bev_s;
+        self.geodesic_s += o.geodesic_s;
+        self.field_s += o.field_s;
+        self.targets_s += o.targets_s;
+    }
+
+    fn min(&self, o: &StageTimes) -> StageTimes {
+        StageTimes {
+            bev_s: self.bev_s.min(o.bev_s),
+            geodesic_s: self.geodesic_s.min(o.geodesic_s),
+            field_s: self.field_s.min(o.field_s),
+            targets_s: self.targets_s.min(o.targets_s),
+        }
+    }
+}
+
+/// One timed pass of stages 3-6 over a shard whose ingest and expansion are done (in the
+/// current rayon pool).
+fn time_stages(run: &RunContext, w: &ShardWork<'_>) -> (StageTimes, ShardCounts) {
+    let cfg = run.config.get();
+    let g = &run.tables.geometry;
+    let mut times = StageTimes::default();
+    let (fr, obs, slots) = (rows(&w.data.frames), rows(&w.data.obs), rows(&w.data.slots));
+    let bevs: Vec<BevRow> = timed(&mut times.bev_s, || {
+        fr.par_iter()
+            .zip(obs)
+            .map_init(BevScratch::default, |s, (f, o)| {
+                let scene = run.scenes.get(&run.index.layout, &f.scene).ok()?;
+                bev_frame(f, &o.depth_mm, &scene.nav, &run.bev, s).ok()
+            })
+            .flatten()
+            .collect()
+    });
+    let groups = slot_groups(slots);
+    let geo: Vec<GeodesicRow> = timed(&mut times.geodesic_s, || {
+        bevs.par_iter()
+            .map_init(GeodesicScratch::default, |s, b| {
+                let cands = groups.get(&(b.episode_id.as_str(), b.frame_idx)).map_or(&[][..], |r| &slots[r.clone()]);
+                geodesic_frame(b, cands, "", cfg.expand.k_slots, g, &cfg.geodesic, s).rows
+            })
+            .flatten()
+            .collect()
+    });
+    let n_fields =
+        timed(&mut times.field_s, || geo.par_iter().map_init(FieldScratch::default, |s, x| field_row(x, g, &cfg.field, s)).count());
+    let n_targets = timed(&mut times.targets_s, || geo.par_iter().map(|x| target_row(x, "", 1, g, &cfg.targets)).count());
+    debug_assert_eq!(n_fields, n_targets);
+    let eff_fraction_sum = bevs.iter().map(|b| f64::from(b.n_eff) / g.cells() as f64).sum::<f64>();
+    (times, ShardCounts { frames: bevs.len(), slots: geo.len(), eff_fraction_sum })
 }
 
 fn slot_groups(slots: &[cofls_schemas::SlotRow]) -> std::collections::HashMap<(&str, u32), std::ops::Range<usize>> {

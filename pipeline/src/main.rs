@@ -114,6 +114,9 @@ enum Command {
         /// Skip the whole-build runs.
         #[arg(long)]
         kernels_only: bool,
+        /// Timed passes of stages 3-6 per shard; each stage counts with its fastest pass.
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
     },
 }
 
@@ -220,7 +223,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(if v.ok() { ExitCode::SUCCESS } else { ExitCode::from(1) })
         }
-        Command::Bench { work, frames, threads, res, room_scale, kernels_only } => {
+        Command::Bench { work, frames, threads, res, room_scale, kernels_only, rounds } => {
             let all = std::thread::available_parallelism().map_or(1, |n| n.get());
             let threads = if threads.is_empty() {
                 if all > 1 {
@@ -240,6 +243,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 room_scale,
                 exe,
                 whole_builds: !kernels_only,
+                rounds,
             };
             let report = cofls_pipeline::bench::bench(&opts)?;
             for line in report.lines() {

@@ -130,7 +130,12 @@ fn prepare_frame(bev: &BevRow, g: &RasterGeometry, cfg: &GeodesicConfig, s: &mut
     s.eff.extend(bev.mask.iter().map(|m| m & mask_bits::EFF != 0));
     let (rho, lambda) = (cfg.rho_safe_m as f32, cfg.lambda_safe_per_m as f32);
     s.cost.clear();
-    s.cost.extend(bev.d_free.iter().map(|&d| 1.0 + lambda * (rho - d).max(0.0)));
+    // `max(0, rho - d)` as a compare and select (it vectorises; `f32::max` with its NaN rule
+    // does not). D_free is never NaN, and either form gives 0 for it.
+    s.cost.extend(bev.d_free.iter().map(|&d| {
+        let inside = rho - d;
+        1.0 + lambda * if inside > 0.0 { inside } else { 0.0 }
+    }));
     s.reach.resize(n, false);
     let agent = g.idx(bev.agent_row as usize, bev.agent_col as usize);
     reachable_from(&s.eff, g.rows, g.cols, agent, &mut s.reach);
