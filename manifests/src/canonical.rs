@@ -38,6 +38,11 @@ impl Digest {
     pub fn of_bytes(bytes: &[u8]) -> Self {
         Self(*blake3::hash(bytes).as_bytes())
     }
+
+    /// The [`Digest::of_bytes`] of everything fed to a BLAKE3 hasher.
+    pub fn of_hasher(hasher: &blake3::Hasher) -> Self {
+        Self(*hasher.finalize().as_bytes())
+    }
 }
 
 impl fmt::Debug for Digest {

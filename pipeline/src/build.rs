@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use cofls_manifests::{config_hash, key_change, stage_key, Cause, Digest, KeyParts, Manifest, OutputFile, StageShardEntry};
-use cofls_schemas::parquet_io::encode_parquet;
+use cofls_schemas::parquet_io::write_parquet;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -19,7 +19,7 @@ use crate::manifest::{assemble_manifest, load_previous_entries, write_manifest, 
 use crate::plan::{in_part, plan_shards, Shard};
 use crate::progress::Progress;
 use crate::registry::{StageDef, StageOutput, STAGES};
-use crate::store::{remove_stale_tmp, write_atomic, OutputLayout, StatCache};
+use crate::store::{remove_stale_tmp, write_atomic, write_atomic_with, OutputLayout, StatCache};
 use crate::work::{Part, RunContext, ShardWork};
 
 pub struct BuildOptions {
@@ -340,19 +340,19 @@ fn write_outputs(
     let mut files = BTreeMap::new();
     let created_by = cofls_schemas::created_by();
     for t in output.tables {
-        let bytes = encode_parquet(&t.batch, &created_by, run.write).map_err(|e| PipelineError::Table {
-            table: t.table.clone(),
-            shard: shard.index,
-            message: e.to_string(),
-        })?;
         let rel = OutputLayout::data_rel(&t.table, shard.index);
         let path = run.out.abs(&rel);
-        write_atomic(&path, &bytes)?;
-        let digest = Digest::of_bytes(&bytes);
-        run.stat_cache.record_written(&path, digest);
+        let written = write_atomic_with(&path, |sink| {
+            write_parquet(&t.batch, &created_by, run.write, sink).map(|_| ()).map_err(|e| PipelineError::Table {
+                table: t.table.clone(),
+                shard: shard.index,
+                message: e.to_string(),
+            })
+        })?;
+        run.stat_cache.record_written(&path, written.digest);
         files.insert(
             t.table.clone(),
-            OutputFile { file: rel, rows: t.batch.num_rows() as u64, bytes: bytes.len() as u64, blake3: digest.to_hex() },
+            OutputFile { file: rel, rows: t.batch.num_rows() as u64, bytes: written.bytes, blake3: written.digest.to_hex() },
         );
     }
     let entry = StageShardEntry {

@@ -35,12 +35,14 @@ impl Default for PipelineConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct OutputConfig {
     pub row_group_rows: usize,
+    /// Level 1 writes about 20 % faster than 3 for files 1 % larger (the rasters dominate, and
+    /// compress about equally at both).
     pub zstd_level: i32,
 }
 
 impl Default for OutputConfig {
     fn default() -> Self {
-        Self { row_group_rows: 512, zstd_level: 3 }
+        Self { row_group_rows: 512, zstd_level: 1 }
     }
 }
 

@@ -17,19 +17,65 @@ pub const TMP_SUFFIX: &str = ".cofls-tmp";
 /// Writes `bytes` to `path` so that a reader sees either the old file or the complete new one,
 /// also after a crash: temporary file, fsync, rename over the target, fsync of the directory.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), PipelineError> {
+    write_atomic_with(path, |w| w.write_all(bytes).map_err(|e| PipelineError::io_err(e, "cannot write", &tmp_path(path)))).map(|_| ())
+}
+
+/// Size and BLAKE3 of a file [`write_atomic_with`] wrote.
+#[derive(Debug, Clone, Copy)]
+pub struct Written {
+    pub bytes: u64,
+    pub digest: Digest,
+}
+
+/// [`write_atomic`] of what `fill` writes (buffered, and hashed on the way, so the content is
+/// never held in memory as a whole nor read back). On error the temporary file is removed.
+pub fn write_atomic_with(
+    path: &Path,
+    fill: impl FnOnce(&mut (dyn Write + Send)) -> Result<(), PipelineError>,
+) -> Result<Written, PipelineError> {
     let dir = path.parent().unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(|e| PipelineError::io_err(e, "cannot create directory", dir))?;
     let tmp = tmp_path(path);
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(|e| PipelineError::io_err(e, "cannot create", &tmp))?;
-        f.write_all(bytes).map_err(|e| PipelineError::io_err(e, "cannot write", &tmp))?;
-        f.sync_all().map_err(|e| PipelineError::io_err(e, "cannot fsync", &tmp))?;
-    }
+    let written = write_synced(&tmp, fill).inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })?;
     std::fs::rename(&tmp, path).map_err(|e| PipelineError::io_err(e, "cannot rename into place", path))?;
     if let Ok(d) = std::fs::File::open(dir) {
         let _ = d.sync_all();
     }
-    Ok(())
+    Ok(written)
+}
+
+/// Creates `tmp`, lets `fill` write it through a hashing buffer, and fsyncs it.
+fn write_synced(tmp: &Path, fill: impl FnOnce(&mut (dyn Write + Send)) -> Result<(), PipelineError>) -> Result<Written, PipelineError> {
+    let file = std::fs::File::create(tmp).map_err(|e| PipelineError::io_err(e, "cannot create", tmp))?;
+    let mut sink = HashingWriter { inner: std::io::BufWriter::with_capacity(1 << 20, file), hasher: blake3::Hasher::new(), bytes: 0 };
+    fill(&mut sink)?;
+    let HashingWriter { inner, hasher, bytes } = sink;
+    let file = inner.into_inner().map_err(|e| PipelineError::io_err(e.into_error(), "cannot write", tmp))?;
+    file.sync_all().map_err(|e| PipelineError::io_err(e, "cannot fsync", tmp))?;
+    Ok(Written { bytes, digest: Digest::of_hasher(&hasher) })
+}
+
+/// A writer that hashes and counts what passes through it.
+struct HashingWriter<W> {
+    inner: W,
+    hasher: blake3::Hasher,
+    bytes: u64,
+}
+
+impl<W: Write> Write for HashingWriter<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        let done = buf.get(..n).unwrap_or(buf);
+        self.hasher.update(done);
+        self.bytes += done.len() as u64;
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
 }
 
 pub fn tmp_path(path: &Path) -> PathBuf {
@@ -190,6 +236,31 @@ mod tests {
         assert!(!tmp_path(&p).exists());
         std::fs::write(tmp_path(&p), b"partial").unwrap();
         assert_eq!(remove_stale_tmp(&dir, &|_| true), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn streamed_write_hashes_what_it_wrote_and_a_failed_one_keeps_the_old_file() {
+        let dir = std::env::temp_dir().join(format!("cofls-stream-{}", std::process::id()));
+        let p = dir.join("f.bin");
+        // Larger than the write buffer, written in uneven pieces.
+        let content: Vec<u8> = (0..3_000_017u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8).collect();
+        let written = write_atomic_with(&p, |w| {
+            for piece in content.chunks(65_537) {
+                w.write_all(piece).map_err(|e| PipelineError::io_err(e, "cannot write", &p))?;
+            }
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!((written.bytes, written.digest), (content.len() as u64, Digest::of_bytes(&content)));
+        assert_eq!(std::fs::read(&p).unwrap(), content);
+        let failed = write_atomic_with(&p, |w| {
+            w.write_all(b"half").map_err(|e| PipelineError::io_err(e, "cannot write", &p))?;
+            Err(PipelineError::Build("encoder failed".into()))
+        });
+        assert!(failed.is_err());
+        assert_eq!(std::fs::read(&p).unwrap(), content, "the previous file survives");
+        assert!(!tmp_path(&p).exists(), "no temporary left behind");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

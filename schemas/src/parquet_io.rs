@@ -23,15 +23,20 @@ pub struct WriteOptions {
     pub zstd_level: i32,
 }
 
-impl Default for WriteOptions {
-    fn default() -> Self {
-        Self { row_group_rows: 512, zstd_level: 3 }
-    }
-}
-
 /// Encodes one batch as a complete Parquet file in memory. The batch's schema metadata is also
 /// written as Parquet key-value metadata (with the zstd level, which readers cannot recover).
 pub fn encode_parquet(batch: &RecordBatch, created_by: &str, opts: WriteOptions) -> Result<Vec<u8>, SchemaError> {
+    write_parquet(batch, created_by, opts, Vec::new())
+}
+
+/// [`encode_parquet`] into any sink (a file, without holding the encoded bytes in memory); the
+/// bytes are the same.
+pub fn write_parquet<W: std::io::Write + Send>(
+    batch: &RecordBatch,
+    created_by: &str,
+    opts: WriteOptions,
+    sink: W,
+) -> Result<W, SchemaError> {
     let level = ZstdLevel::try_new(opts.zstd_level).map_err(|e| SchemaError::Parquet(e.to_string()))?;
     let mut kv: Vec<(String, String)> = batch.schema().metadata().iter().map(|(k, v)| (k.clone(), v.clone())).collect();
     kv.push(("cofls.zstd_level".to_string(), opts.zstd_level.to_string()));
@@ -62,7 +67,7 @@ pub fn encode_parquet(batch: &RecordBatch, created_by: &str, opts: WriteOptions)
         }
     }
     let props = props.build();
-    let mut writer = ArrowWriter::try_new(Vec::new(), batch.schema(), Some(props)).map_err(|e| SchemaError::Parquet(e.to_string()))?;
+    let mut writer = ArrowWriter::try_new(sink, batch.schema(), Some(props)).map_err(|e| SchemaError::Parquet(e.to_string()))?;
     writer.write(batch).map_err(|e| SchemaError::Parquet(e.to_string()))?;
     writer.into_inner().map_err(|e| SchemaError::Parquet(e.to_string()))
 }
