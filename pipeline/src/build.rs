@@ -3,12 +3,14 @@
 //! atomically with a journal entry after it, and writes the manifest last.
 
 use std::collections::BTreeMap;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
 use cofls_manifests::{config_hash, key_change, stage_key, Cause, Digest, KeyParts, Manifest, OutputFile, StageShardEntry};
-use cofls_schemas::parquet_io::write_parquet;
+use cofls_schemas::parquet_io::write_parquet_chunks;
+use cofls_schemas::SchemaError;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -18,7 +20,7 @@ use crate::inputs::BundleIndex;
 use crate::manifest::{assemble_manifest, load_previous_entries, write_manifest, PartManifest};
 use crate::plan::{in_part, plan_shards, Shard};
 use crate::progress::Progress;
-use crate::registry::{StageDef, StageOutput, STAGES};
+use crate::registry::{EncodeRows, StageDef, StageOutput, STAGES};
 use crate::store::{remove_stale_tmp, write_atomic, write_atomic_with, OutputLayout, StatCache};
 use crate::work::{Part, RunContext, ShardWork};
 
@@ -329,6 +331,17 @@ fn process_shard(
     Ok(out)
 }
 
+/// Rows converted to Arrow at a time while a table is encoded.
+const WRITE_CHUNK_ROWS: usize = 64;
+
+fn write_table(run: &RunContext, rows: &dyn EncodeRows, created_by: &str, sink: &mut (dyn Write + Send)) -> Result<(), SchemaError> {
+    let n = rows.num_rows();
+    let chunk = |start: usize| rows.to_batch(start..(start + WRITE_CHUNK_ROWS).min(n), &run.tables);
+    let first = chunk(0)?;
+    let rest = (WRITE_CHUNK_ROWS..n).step_by(WRITE_CHUNK_ROWS).map(chunk);
+    write_parquet_chunks(&first, rest, created_by, run.write, sink).map(|_| ())
+}
+
 fn write_outputs(
     run: &RunContext,
     def: &StageDef,
@@ -342,17 +355,12 @@ fn write_outputs(
     for t in output.tables {
         let rel = OutputLayout::data_rel(&t.table, shard.index);
         let path = run.out.abs(&rel);
-        let written = write_atomic_with(&path, |sink| {
-            write_parquet(&t.batch, &created_by, run.write, sink).map(|_| ()).map_err(|e| PipelineError::Table {
-                table: t.table.clone(),
-                shard: shard.index,
-                message: e.to_string(),
-            })
-        })?;
+        let table_error = |e: SchemaError| PipelineError::Table { table: t.table.clone(), shard: shard.index, message: e.to_string() };
+        let written = write_atomic_with(&path, |sink| write_table(run, &*t.rows, &created_by, sink).map_err(table_error))?;
         run.stat_cache.record_written(&path, written.digest);
         files.insert(
             t.table.clone(),
-            OutputFile { file: rel, rows: t.batch.num_rows() as u64, bytes: written.bytes, blake3: written.digest.to_hex() },
+            OutputFile { file: rel, rows: t.rows.num_rows() as u64, bytes: written.bytes, blake3: written.digest.to_hex() },
         );
     }
     let entry = StageShardEntry {

@@ -4,11 +4,13 @@
 //! list in order and knows nothing else about the stages.
 
 use std::collections::{BTreeMap, HashMap};
+use std::ops::Range;
+use std::sync::Arc;
 
 use arrow_array::RecordBatch;
 use cofls_bundle::replay::read_replay;
 use cofls_bundle::{BundleError, ReasonCode};
-use cofls_schemas::{EpisodeRow, FieldRow, FrameRow, GeodesicRow, RejectRow, Table, TargetRow};
+use cofls_schemas::{EpisodeRow, FieldRow, FrameRow, GeodesicRow, RejectRow, SchemaError, Table, TableContext, TargetRow};
 use cofls_stages::bev::{bev_frame, BevScratch};
 use cofls_stages::expand::expand_frame;
 use cofls_stages::field::{field_row, FieldScratch};
@@ -24,10 +26,27 @@ use crate::error::PipelineError;
 use crate::inputs::EpisodeUnit;
 use crate::work::{rows, Part, ShardWork};
 
+/// Rows of an output table, converted to Arrow a chunk at a time while the file is written (so
+/// a shard's table never exists twice in memory, as typed rows and as Arrow arrays).
+pub trait EncodeRows: Send + Sync {
+    fn num_rows(&self) -> usize;
+    fn to_batch(&self, range: Range<usize>, ctx: &TableContext) -> Result<RecordBatch, SchemaError>;
+}
+
+impl<T: Table + Send + Sync> EncodeRows for Vec<T> {
+    fn num_rows(&self) -> usize {
+        self.as_slice().len()
+    }
+
+    fn to_batch(&self, range: Range<usize>, ctx: &TableContext) -> Result<RecordBatch, SchemaError> {
+        T::to_batch(self.get(range).unwrap_or_default(), ctx)
+    }
+}
+
 /// One output table of a (stage, shard).
 pub struct TableBatch {
     pub table: String,
-    pub batch: RecordBatch,
+    pub rows: Arc<dyn EncodeRows>,
 }
 
 #[derive(Default)]
@@ -116,13 +135,8 @@ pub fn stage_def(name: &str) -> Option<&'static StageDef> {
     STAGES.iter().find(|s| s.name == name)
 }
 
-fn batch<T: Table>(work: &ShardWork<'_>, table: &str, rows: &[T]) -> Result<TableBatch, PipelineError> {
-    let batch = T::to_batch(rows, &work.run.tables).map_err(|e| PipelineError::Table {
-        table: table.to_string(),
-        shard: work.shard.index,
-        message: e.to_string(),
-    })?;
-    Ok(TableBatch { table: table.to_string(), batch })
+fn output<T: Table + Send + Sync + 'static>(table: &str, rows: &Arc<Vec<T>>) -> TableBatch {
+    TableBatch { table: table.to_string(), rows: rows.clone() }
 }
 
 fn count_rejects(counts: &mut BTreeMap<String, u64>, rejects: &[RejectRow]) {
@@ -236,10 +250,11 @@ fn run_ingest(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
         *counts.entry(format!("official_actions.{}", action_name(f.action))).or_default() += 1;
     }
     count_rejects(&mut counts, &rejects);
-    let tables = vec![batch(work, "episodes", &episodes)?, batch(work, "frames", &frames)?, batch(work, "rejects/ingest", &rejects)?];
+    let (episodes, frames) = (Arc::new(episodes), Arc::new(frames));
+    let tables = vec![output("episodes", &episodes), output("frames", &frames), output("rejects/ingest", &Arc::new(rejects))];
     work.data.episodes = Some(episodes);
     work.data.frames = Some(frames);
-    work.data.obs = Some(obs);
+    work.data.obs = Some(Arc::new(obs));
     Ok(StageOutput { tables, counts })
 }
 
@@ -282,7 +297,8 @@ fn run_expand(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
         *counts.entry(format!("candidates_by_family.{}", s.family)).or_default() += 1;
     }
     count_rejects(&mut counts, &rejects);
-    let tables = vec![batch(work, "slots", &slots)?, batch(work, "rejects/expand", &rejects)?];
+    let slots = Arc::new(slots);
+    let tables = vec![output("slots", &slots), output("rejects/expand", &Arc::new(rejects))];
     work.data.slots = Some(slots);
     Ok(StageOutput { tables, counts })
 }
@@ -314,7 +330,8 @@ fn run_bev(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
     let mut counts = BTreeMap::new();
     counts.insert("bev_frames".to_string(), bevs.len() as u64);
     count_rejects(&mut counts, &rejects);
-    let tables = vec![batch(work, "bev", &bevs)?, batch(work, "rejects/bev", &rejects)?];
+    let bevs = Arc::new(bevs);
+    let tables = vec![output("bev", &bevs), output("rejects/bev", &Arc::new(rejects))];
     work.data.bev = Some(bevs);
     Ok(StageOutput { tables, counts })
 }
@@ -371,7 +388,8 @@ fn run_geodesic(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> 
         }
     }
     count_rejects(&mut counts, &rejects);
-    let tables = vec![batch(work, "geodesic", &geo)?, batch(work, "rejects/geodesic", &rejects)?];
+    let geo = Arc::new(geo);
+    let tables = vec![output("geodesic", &geo), output("rejects/geodesic", &Arc::new(rejects))];
     work.data.geodesic = Some(geo);
     Ok(StageOutput { tables, counts })
 }
@@ -387,7 +405,7 @@ fn run_field(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
     let cfg = &run.config.get().field;
     let fields: Vec<FieldRow> = geo.par_iter().map_init(FieldScratch::default, |s, g| field_row(g, &run.tables.geometry, cfg, s)).collect();
     let counts = BTreeMap::from([("fields".to_string(), fields.len() as u64)]);
-    Ok(StageOutput { tables: vec![batch(work, "fields", &fields)?], counts })
+    Ok(StageOutput { tables: vec![output("fields", &Arc::new(fields))], counts })
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -423,5 +441,5 @@ fn run_targets(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
             *counts.entry("targets_not_eligible".to_string()).or_default() += 1;
         }
     }
-    Ok(StageOutput { tables: vec![batch(work, "targets", &targets)?], counts })
+    Ok(StageOutput { tables: vec![output("targets", &Arc::new(targets))], counts })
 }

@@ -75,13 +75,13 @@ pub enum Part {
 /// The typed tables of one shard held in memory.
 #[derive(Default)]
 pub struct ShardData {
-    pub episodes: Option<Vec<EpisodeRow>>,
-    pub frames: Option<Vec<FrameRow>>,
+    pub episodes: Option<Arc<Vec<EpisodeRow>>>,
+    pub frames: Option<Arc<Vec<FrameRow>>>,
     /// Decoded depth and semantic images, parallel to `frames`.
-    pub obs: Option<Vec<FrameObs>>,
-    pub slots: Option<Vec<SlotRow>>,
-    pub bev: Option<Vec<BevRow>>,
-    pub geodesic: Option<Vec<GeodesicRow>>,
+    pub obs: Option<Arc<Vec<FrameObs>>>,
+    pub slots: Option<Arc<Vec<SlotRow>>>,
+    pub bev: Option<Arc<Vec<BevRow>>>,
+    pub geodesic: Option<Arc<Vec<GeodesicRow>>>,
 }
 
 /// One shard's work: its data and where to load what was not computed in this run.
@@ -103,13 +103,13 @@ impl<'a> ShardWork<'a> {
     }
 
     /// Loads a table of this shard from the file its stage's current entry names.
-    pub fn load<T: Table>(&self, stage: &str, table: &str) -> Result<Vec<T>, PipelineError> {
+    pub fn load<T: Table>(&self, stage: &str, table: &str) -> Result<Arc<Vec<T>>, PipelineError> {
         let entry = self.entries.get(stage).ok_or_else(|| self.table_error(table, format!("stage {stage} has no output yet")))?;
         let file = entry.files.get(table).ok_or_else(|| self.table_error(table, "not recorded in the manifest".into()))?;
         let path = self.run.out.abs(&file.file);
         let bytes = std::fs::read(&path).map_err(|e| PipelineError::io_err(e, "cannot read dataset file", &path))?;
         let batch = decode_parquet(bytes).map_err(|e| self.table_error(table, e.to_string()))?;
-        T::from_batch(&batch, &self.run.tables).map_err(|e| self.table_error(table, e.to_string()))
+        T::from_batch(&batch, &self.run.tables).map(Arc::new).map_err(|e| self.table_error(table, e.to_string()))
     }
 
     pub fn need_frames(&mut self) -> Result<(), PipelineError> {
@@ -124,7 +124,7 @@ impl<'a> ShardWork<'a> {
         self.need_frames()?;
         if self.data.obs.is_none() {
             let sensor = &self.run.index.meta.sensor;
-            let frames = self.data.frames.as_deref().unwrap_or_default();
+            let frames = rows(&self.data.frames);
             let obs: Result<Vec<FrameObs>, String> = frames
                 .par_iter()
                 .map(|f| {
@@ -134,7 +134,7 @@ impl<'a> ShardWork<'a> {
                     Ok(FrameObs { depth_mm: depth.data, semantic: semantic.data })
                 })
                 .collect();
-            self.data.obs = Some(obs.map_err(|m| self.table_error("frames", m))?);
+            self.data.obs = Some(Arc::new(obs.map_err(|m| self.table_error("frames", m))?));
         }
         Ok(())
     }
@@ -187,6 +187,6 @@ impl ShardData {
 }
 
 /// A table of the working set, empty when absent (callers `need_*` it first).
-pub fn rows<T>(v: &Option<Vec<T>>) -> &[T] {
-    v.as_deref().unwrap_or_default()
+pub fn rows<T>(v: &Option<Arc<Vec<T>>>) -> &[T] {
+    v.as_deref().map_or(&[], Vec::as_slice)
 }

@@ -26,17 +26,31 @@ pub struct WriteOptions {
 /// Encodes one batch as a complete Parquet file in memory. The batch's schema metadata is also
 /// written as Parquet key-value metadata (with the zstd level, which readers cannot recover).
 pub fn encode_parquet(batch: &RecordBatch, created_by: &str, opts: WriteOptions) -> Result<Vec<u8>, SchemaError> {
-    write_parquet(batch, created_by, opts, Vec::new())
+    write_parquet_chunks(batch, std::iter::empty(), created_by, opts, Vec::new())
 }
 
-/// [`encode_parquet`] into any sink (a file, without holding the encoded bytes in memory); the
-/// bytes are the same.
-pub fn write_parquet<W: std::io::Write + Send>(
-    batch: &RecordBatch,
+/// A table given as consecutive chunks of rows, `first` then `rest` (all with `first`'s
+/// schema), written as one Parquet file into any sink (a file: the encoded bytes are not held in
+/// memory either). Only the chunk being encoded is held as Arrow arrays;
+/// row groups still hold `row_group_rows` rows. The bytes depend on the chunking, which callers
+/// keep fixed.
+pub fn write_parquet_chunks<W: std::io::Write + Send>(
+    first: &RecordBatch,
+    rest: impl Iterator<Item = Result<RecordBatch, SchemaError>>,
     created_by: &str,
     opts: WriteOptions,
     sink: W,
 ) -> Result<W, SchemaError> {
+    let props = writer_properties(first, created_by, opts)?;
+    let mut writer = ArrowWriter::try_new(sink, first.schema(), Some(props)).map_err(|e| SchemaError::Parquet(e.to_string()))?;
+    writer.write(first).map_err(|e| SchemaError::Parquet(e.to_string()))?;
+    for chunk in rest {
+        writer.write(&chunk?).map_err(|e| SchemaError::Parquet(e.to_string()))?;
+    }
+    writer.into_inner().map_err(|e| SchemaError::Parquet(e.to_string()))
+}
+
+fn writer_properties(batch: &RecordBatch, created_by: &str, opts: WriteOptions) -> Result<WriterProperties, SchemaError> {
     let level = ZstdLevel::try_new(opts.zstd_level).map_err(|e| SchemaError::Parquet(e.to_string()))?;
     let mut kv: Vec<(String, String)> = batch.schema().metadata().iter().map(|(k, v)| (k.clone(), v.clone())).collect();
     kv.push(("cofls.zstd_level".to_string(), opts.zstd_level.to_string()));
@@ -66,10 +80,7 @@ pub fn write_parquet<W: std::io::Write + Send>(
             props = props.set_column_statistics_enabled(leaf, EnabledStatistics::None);
         }
     }
-    let props = props.build();
-    let mut writer = ArrowWriter::try_new(sink, batch.schema(), Some(props)).map_err(|e| SchemaError::Parquet(e.to_string()))?;
-    writer.write(batch).map_err(|e| SchemaError::Parquet(e.to_string()))?;
-    writer.into_inner().map_err(|e| SchemaError::Parquet(e.to_string()))
+    Ok(props.build())
 }
 
 /// Decodes a whole Parquet file into one batch (files are shard-sized by design).
