@@ -507,28 +507,11 @@ fn run_passes<D: Dist, const WIDE: bool>(
         let prev_above = if r == 0 { &v.far[..] } else { &prev_above[..] };
         let (g, heights) = (&mut v.g[G_PAD..cols + G_PAD], &mut p.heights16[G_PAD..cols + G_PAD]);
         // Squared heights only where the dominance filter runs (bytes, narrow mode).
+        let (d_row, below, site_row) = (D::from_row(r), &v.below[span.clone()], &mut v.site_row[..cols]);
         if WIDE || !D::DOMINANCE {
-            sweep_merge_row::<D, false>(
-                D::from_row(r),
-                sites,
-                &v.below[span.clone()],
-                prev_above,
-                above,
-                g,
-                &mut v.site_row[..cols],
-                heights,
-            );
+            sweep_merge_row::<D, false>(d_row, sites, below, prev_above, above, g, site_row, heights);
         } else {
-            sweep_merge_row::<D, true>(
-                D::from_row(r),
-                sites,
-                &v.below[span.clone()],
-                prev_above,
-                above,
-                g,
-                &mut v.site_row[..cols],
-                heights,
-            );
+            sweep_merge_row::<D, true>(d_row, sites, below, prev_above, above, g, site_row, heights);
         }
         p.select_candidates(sites);
         if !WIDE && D::DOMINANCE {
