@@ -193,21 +193,16 @@ pub fn triangle_covers_point(v: [[f64; 2]; 3], p: [f64; 2]) -> Option<[f64; 3]> 
     Triangle::new(v)?.covers(p[0], p[1])
 }
 
-/// `x.floor()` for `x` within the `i64` range, without the libm call that `f64::floor` becomes
-/// on baseline x86-64 (no SSE4.1 rounding instruction).
-fn floor_in_range(x: f64) -> i64 {
-    let truncated = x as i64;
-    truncated - i64::from(truncated as f64 > x)
-}
-
 /// Smallest `c` in `[lo, hi]` with `pred(c)`, or `hi + 1` if none, for `pred` monotone
-/// (false then true). Gallops from `guess` (clamped; NaN means `lo`), so the cost is logarithmic in
-/// the guess error, O(1) when the analytic guess is right to within a few cells.
+/// (false then true). Gallops from `guess` (truncated and clamped: any start gives the same
+/// answer), so the cost is logarithmic in the guess error, O(1) when the analytic guess is right
+/// to within a few cells.
 fn first_true_near(lo: i64, hi: i64, guess: f64, pred: impl Fn(i64) -> bool) -> i64 {
     if lo > hi {
         return hi + 1;
     }
-    let start = if guess.is_nan() { lo } else { floor_in_range(guess.clamp(lo as f64, hi as f64)) };
+    // `as` saturates (NaN gives 0): a cheap integer guess, no libm `floor` call.
+    let start = (guess as i64).clamp(lo, hi);
     // Fast path, without a data-dependent branch: when the guess is right to within a cell (the
     // usual case), the answer is `start` or `start + 1`, decided by `pred(start)`.
     if lo < start && start < hi {
@@ -586,21 +581,11 @@ mod tests {
     }
 
     #[test]
-    fn floor_in_range_matches_floor() {
-        let mut rng = SplitMix64::new(5);
-        let specials = [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.999_999_999, -2.000_000_001, 1e15, -1e15];
-        let randoms = (0..10_000).map(|_| rng.range_f64(-3000.0, 3000.0));
-        for x in specials.into_iter().chain(randoms) {
-            assert_eq!(floor_in_range(x), x.floor() as i64, "{x}");
-        }
-    }
-
-    #[test]
     fn first_true_near_finds_the_threshold() {
         for lo in -3..3i64 {
             for hi in lo - 1..lo + 12 {
                 for threshold in lo - 2..hi + 3 {
-                    for guess in [-1e300, -5.0, 0.0, 2.5, 7.0, 1e300, f64::NAN] {
+                    for guess in [-1e300, -5.0, -2.5, -0.5, 0.0, 0.99, 2.5, 7.0, 11.5, 1e300, f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
                         let got = first_true_near(lo, hi, guess, |c| c >= threshold);
                         let want = threshold.clamp(lo, hi + 1).max(lo);
                         let want = if lo > hi { hi + 1 } else { want };

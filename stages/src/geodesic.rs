@@ -249,11 +249,29 @@ fn dijkstra_from(goal: usize, g: &RasterGeometry, s: &mut GeodesicScratch) -> So
         pred.iter_mut().for_each(|p| *p = PRED_NONE);
         s.settled.clear();
     }
-    let mut d_m = vec![f32::INFINITY; n];
+    // tree_path_lengths sets every cell (INFINITY off the settled ones, which stay so in metres).
+    let mut d_m = vec![0f32; n];
     tree_path_lengths(&pred, &s.settled, g.rows, g.cols, &mut d_m);
     let res = g.res_m as f32;
-    d_m.iter_mut().for_each(|d| *d *= res);
+    for &i in &s.settled {
+        if let Some(d) = d_m.get_mut(i as usize) {
+            *d *= res;
+        }
+    }
     Solved { d_w, d_m, pred }
+}
+
+/// The largest finite value (0 if none) of non-NaN distances, as compares and selects over the
+/// contiguous array (it vectorises; a fold with `f32::max` carries its NaN rule and does not).
+fn max_finite(d: &[f32]) -> f32 {
+    d.iter().fold(0f32, |m, &x| {
+        let x = if x < f32::INFINITY { x } else { 0.0 };
+        if x > m {
+            x
+        } else {
+            m
+        }
+    })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -275,8 +293,7 @@ fn solve_slot(
         sol = dijkstra_from(goal, g, s);
     }
     let w_g = cfg.w_g as f32;
-    // The settled cells are exactly the finite ones.
-    let max_dw = s.settled.iter().filter_map(|&i| sol.d_w.get(i as usize)).copied().fold(0f32, f32::max);
+    let max_dw = max_finite(&sol.d_w);
     GeodesicRow {
         episode_id: bev.episode_id.clone(),
         frame_idx: bev.frame_idx,
