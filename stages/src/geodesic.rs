@@ -261,17 +261,22 @@ fn dijkstra_from(goal: usize, g: &RasterGeometry, s: &mut GeodesicScratch) -> So
     Solved { d_w, d_m, pred }
 }
 
-/// The largest finite value (0 if none) of non-NaN distances, as compares and selects over the
-/// contiguous array (it vectorises; a fold with `f32::max` carries its NaN rule and does not).
+/// The largest finite value (0 if none) of non-NaN distances. Eight independent running maxima
+/// (a maximum is exact, so the order does not matter): the compiler keeps them in one vector
+/// register, where a single accumulator is a serial chain it may not reorder.
+#[inline(never)]
 fn max_finite(d: &[f32]) -> f32 {
-    d.iter().fold(0f32, |m, &x| {
-        let x = if x < f32::INFINITY { x } else { 0.0 };
-        if x > m {
-            x
-        } else {
-            m
+    let finite_or_zero = |x: f32| if x < f32::INFINITY { x } else { 0.0 };
+    let select_max = |m: f32, x: f32| if x > m { x } else { m };
+    let mut lanes = [0f32; 8];
+    let chunks = d.chunks_exact(8);
+    let tail = chunks.remainder().iter().fold(0f32, |m, &x| select_max(m, finite_or_zero(x)));
+    for chunk in chunks {
+        for (m, &x) in lanes.iter_mut().zip(chunk) {
+            *m = select_max(*m, finite_or_zero(x));
         }
-    })
+    }
+    lanes.iter().fold(tail, |m, &x| select_max(m, x))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -320,6 +325,16 @@ fn solve_slot(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn max_finite_is_the_largest_finite_value() {
+        for n in [0usize, 1, 7, 8, 9, 23, 64, 101] {
+            let d: Vec<f32> = (0..n).map(|i| if i % 3 == 0 { f32::INFINITY } else { ((i * 37) % 101) as f32 * 0.25 }).collect();
+            let want = d.iter().copied().filter(|x| x.is_finite()).fold(0f32, f32::max);
+            assert_eq!(max_finite(&d), want, "n {n}");
+        }
+        assert_eq!(max_finite(&[f32::INFINITY; 20]), 0.0);
+    }
 
     fn splitmix(state: &mut u64) -> u64 {
         *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
