@@ -685,7 +685,9 @@ impl GridDijkstra {
     /// later) offers u a real candidate d_v + w > d_u, whose f32 rounding is >= d_u because d_u is
     /// itself an f32 (rounding is monotone); so `nd < dist[u]` can never fire again: a node in
     /// bucket k is never improved by another node of bucket k, and u's label is final, exactly as
-    /// in a binary-heap Dijkstra. Labels pushed from bucket k have keys >= k (nd >= d_u), and while
+    /// in a binary-heap Dijkstra. Labels pushed from bucket k have keys > k while the f32 sum
+    /// d_u + w keeps more than 2^-8 W of w (d / W below ~2^14; a key equal to k aborts to the
+    /// heap, see the flush), and while
     /// d / W < 2^20 they are below k + ceil(max_weight / W) + 2 <= k + bucket_count, so the circular
     /// array never aliases two live keys; larger keys are checked and trigger the heap restart.
     ///
@@ -714,8 +716,8 @@ impl GridDijkstra {
             let slot = current_key as usize & (bucket_count - 1);
             // Settle the current bucket, popping from its top (LIFO); improvements go to
             // `pending` first and into their buckets when it is done or `pending` nearly full:
-            // they never belong to it (see above), and queueing them in the order found gives
-            // every bucket the same contents and order as pushing them at once.
+            // they belong to later buckets (see above), and queueing them in the order found
+            // gives every bucket the same contents and order as pushing them at once.
             let mut remaining = ring.lens[slot];
             loop {
                 let base = slot << ring.cap_shift;
@@ -727,9 +729,13 @@ impl GridDijkstra {
                 let (Some(data_mask), Some(lens_mask)) = (data.len().checked_sub(1), lens.len().checked_sub(1)) else { return None };
                 for p in &pending[..offered] {
                     let key = bucket_key(p.dist, inv_width);
-                    // `key >= current_key` holds (nd >= the settling distance); wrapping makes a
-                    // violation huge.
-                    if key.wrapping_sub(current_key) >= key_span {
+                    // `key >= current_key` holds (nd >= the settling distance; wrapping would make
+                    // a violation huge). `key == current_key` happens only where f32 rounding of
+                    // d + w loses most of w (distances above ~2^14 bucket widths): such an entry
+                    // would be written past the part of the bucket being popped and lost, so the
+                    // run restarts on the heap, as it does past the ring or the exact key range.
+                    let ahead = key.wrapping_sub(current_key);
+                    if ahead == 0 || ahead >= key_span {
                         return None;
                     }
                     let s = key as usize & lens_mask;
@@ -1085,6 +1091,22 @@ mod tests {
         }
         check_case(&mut dijkstra, &case);
         assert_eq!(dijkstra.heap_runs, 2, "both runs of check_case take the heap path");
+    }
+
+    /// Regression: at distances where `fl(d + w)` rounds back into d's bucket, an improvement
+    /// used to be queued into the bucket being settled, past the entries still to pop, and lost
+    /// (cells beyond came back unreachable, and a stale label survived into the next run).
+    #[test]
+    fn improvements_rounding_into_the_current_bucket_restart_on_the_heap() {
+        let cols = 800;
+        let cost: Vec<f32> = (0..cols).map(|c| if c < 740 { 46_000.0 } else { 1.0 }).collect();
+        let case = Case { rows: 1, cols, passable: vec![true; cols], cost, res_m: 1.0, goal: 0 };
+        let mut dijkstra = GridDijkstra::new();
+        check_case(&mut dijkstra, &case);
+        assert!(dijkstra.heap_runs >= 1, "the bucket run must have given up");
+        // The instance is clean afterwards: a run from a far cell reaches everything.
+        let from_far = Case { goal: 741, ..case };
+        check_case(&mut dijkstra, &from_far);
     }
 
     #[test]

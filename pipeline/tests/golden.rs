@@ -54,8 +54,9 @@ fn default_build_reproduces_the_golden_manifest() {
     if built != golden {
         let diff = differences(&golden, &built);
         panic!(
-            "the default build differs from {} in {} values (first 25 below). If the change is intended, bump the \
-             VERSION of the stages whose output changed (or SCHEMA_VERSION) and regenerate as its README says.\n{}",
+            "the default build differs from {} in {} values (first 25 below). If the change is intended (new output \
+             semantics: bump the VERSION of the stages concerned or SCHEMA_VERSION; a new compiler version; a \
+             physical writer change), regenerate it as its README says.\n{}",
             golden_path.display(),
             diff.len(),
             diff.iter().take(25).cloned().collect::<Vec<_>>().join("\n")

@@ -72,12 +72,8 @@ pub struct FieldScratch {
     edt: Edt,
     /// The field being computed (f32, interleaved).
     v: Vec<f32>,
-    /// (rows, cols) that `cell_rc` and `inv_len` were built for.
-    tables_shape: (usize, usize),
-    /// Per cell of the current geometry, its (row, column): no integer division per cell.
-    cell_rc: Vec<[u16; 2]>,
-    /// `1 / sqrt(n)` for every squared cell distance `n` of the current geometry.
-    inv_len: Vec<f32>,
+    /// The geometry (rows, cols, res_m) the cached stencils and escapes are for.
+    cached_geometry: (usize, usize, f64),
 }
 
 /// A reachable cell with its gradient stencil: along each axis (rows = x_fwd, columns = y_lft)
@@ -103,32 +99,24 @@ impl FieldScratch {
         self.escape.clear();
         self.escape.resize(2 * n, 0.0);
         self.stencils.clear();
-        self.ensure_geometry_tables(g);
         let inv_res = (1.0 / g.res_m) as f32;
         for r in 0..g.rows {
             for c in 0..g.cols {
                 let i = r * g.cols + c;
                 if self.reach[i] {
                     self.stencils.push(self.stencil(g, r, c, inv_res));
-                } else if let Some(&[site_r, site_c]) = self.cell_rc.get(self.nearest[i] as usize) {
-                    let (dx, dy) = (i64::from(site_r) - r as i64, i64::from(site_c) - c as i64);
-                    // 1 / sqrt(dx^2 + dy^2), as f32 arithmetic on these small integers gives it.
-                    let inv = self.inv_len.get((dx * dx + dy * dy) as usize).copied().unwrap_or(0.0);
-                    self.escape[2 * i] = dx as f32 * inv;
-                    self.escape[2 * i + 1] = dy as f32 * inv;
+                } else if self.nearest[i] != u32::MAX {
+                    // u32 division: the raster has fewer than 2^32 cells.
+                    let (site, cols) = (self.nearest[i], g.cols as u32);
+                    let (dx, dy) = ((site / cols) as f32 - r as f32, (site % cols) as f32 - c as f32);
+                    let inv = 1.0 / (dx * dx + dy * dy).sqrt();
+                    self.escape[2 * i] = dx * inv;
+                    self.escape[2 * i + 1] = dy * inv;
                 }
             }
         }
         self.cached_reach.clone_from(&self.reach);
-    }
-
-    fn ensure_geometry_tables(&mut self, g: &RasterGeometry) {
-        if self.tables_shape == (g.rows, g.cols) {
-            return;
-        }
-        self.tables_shape = (g.rows, g.cols);
-        self.cell_rc = (0..g.rows).flat_map(|r| (0..g.cols).map(move |c| [r as u16, c as u16])).collect();
-        self.inv_len = (0..g.rows * g.rows + g.cols * g.cols).map(|n| 1.0 / (n as f32).sqrt()).collect();
+        self.cached_geometry = (g.rows, g.cols, g.res_m);
     }
 
     fn stencil(&self, g: &RasterGeometry, r: usize, c: usize, inv_res: f32) -> Stencil {
@@ -160,7 +148,7 @@ fn same_reachable_set(d_w: &[f32], reach: &[bool]) -> bool {
 
 /// [`velocity_field`] into `s.v`.
 fn fill_velocity_field(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) {
-    if !same_reachable_set(&geo.d_w, &s.cached_reach) {
+    if s.cached_geometry != (g.rows, g.cols, g.res_m) || !same_reachable_set(&geo.d_w, &s.cached_reach) {
         s.reach.clear();
         s.reach.extend(geo.d_w.iter().map(|d| d.is_finite()));
         s.update_for_reach(g);

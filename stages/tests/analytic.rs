@@ -219,3 +219,22 @@ fn alternatives_ground_in_rank_order_and_failures_are_rejected() {
     assert_eq!(out.rejects[0].candidate, Some(2));
     assert_eq!(out.rejects[0].reason, "candidate_goal_unreachable");
 }
+
+/// Regression: the field's per-reachable-set cache (stencil scales) ignored the cell size, so a
+/// scratch reused across two geometries with the same raster shape kept the first one's scales.
+#[test]
+fn field_cache_is_keyed_by_the_geometry_not_only_the_reachable_set() {
+    let coarse = geometry();
+    let fine = RasterGeometry::new(2.5, 0.05, 90f64.to_radians(), 5.0).unwrap();
+    assert_eq!((coarse.rows, coarse.cols), (fine.rows, fine.cols));
+    let eff = vec![true; coarse.cells()];
+    let geo_coarse = &solve(&coarse, &eff, &[slot(0, "anchor", [3.0, 0.0], false)])[0];
+    let geo_fine = &solve(&fine, &eff, &[slot(0, "anchor", [1.5, 0.0], false)])[0];
+    // A large epsilon makes the field depend on the gradient's magnitude, not only its direction.
+    let cfg = FieldConfig { epsilon: 0.5, ..FieldConfig::default() };
+    let mut reused = FieldScratch::default();
+    let _ = velocity_field(geo_coarse, &coarse, &cfg, &mut reused);
+    let from_reused = velocity_field(geo_fine, &fine, &cfg, &mut reused);
+    let from_fresh = velocity_field(geo_fine, &fine, &cfg, &mut FieldScratch::default());
+    assert!(from_reused.iter().zip(&from_fresh).all(|(a, b)| a.to_bits() == b.to_bits()));
+}
