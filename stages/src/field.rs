@@ -57,8 +57,8 @@ impl FieldConfig {
 }
 
 /// Reusable buffers of one worker. Everything that depends only on the reachable set (which all
-/// slots of a frame share) is cached per reachable set: the escape directions and the stencil of
-/// each reachable cell.
+/// slots of a frame share) and the geometry is cached for them: the escape directions and the
+/// stencil of each reachable cell.
 #[derive(Default)]
 pub struct FieldScratch {
     reach: Vec<bool>,
