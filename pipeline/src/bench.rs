@@ -82,34 +82,38 @@ pub struct BenchReport {
 impl BenchReport {
     pub fn lines(&self) -> Vec<String> {
         let mut out = vec![format!("bundle {}", self.bundle)];
-        out.push("stages 3-6 (in memory, after ingest and expand):".into());
+        out.push("stages 3-6 (in memory, after ingest and expand), frame-slots per second of each stage and of all four:".into());
         out.push(format!(
             "{:>6} {:>3} {:>7} {:>8} {:>5} | {:>8} {:>8} {:>8} {:>8} | {:>10} {:>12}",
-            "res", "thr", "frames", "slots", "eff", "bev s", "geo s", "field s", "targ s", "slots/s", "slots/s/thr"
+            "res", "thr", "frames", "slots", "eff", "bev", "geodesic", "field", "targets", "stages 3-6", "per thread"
         ));
         for k in &self.kernels {
+            let per_s = |t: f64| k.frame_slots as f64 / t.max(1e-9);
             out.push(format!(
-                "{:>6} {:>3} {:>7} {:>8} {:>5.2} | {:>8.3} {:>8.3} {:>8.3} {:>8.3} | {:>10.0} {:>12.0}",
+                "{:>6} {:>3} {:>7} {:>8} {:>5.2} | {:>8.0} {:>8.0} {:>8.0} {:>8.0} | {:>10.0} {:>12.0}",
                 k.res_m,
                 k.threads,
                 k.frames,
                 k.frame_slots,
                 k.mean_eff_fraction,
-                k.times.bev_s,
-                k.times.geodesic_s,
-                k.times.field_s,
-                k.times.targets_s,
+                per_s(k.times.bev_s),
+                per_s(k.times.geodesic_s),
+                per_s(k.times.field_s),
+                per_s(k.times.targets_s),
                 k.frame_slots_per_s,
                 k.frame_slots_per_s_per_thread
             ));
         }
-        out.push("whole builds (all stages, PNG decode, Parquet writing; fresh output directory):".into());
-        out.push(format!("{:>6} {:>3} {:>7} {:>8} {:>9} {:>10}", "res", "thr", "frames", "wall s", "frames/s", "peak MiB"));
-        for b in &self.builds {
-            out.push(format!(
-                "{:>6} {:>3} {:>7} {:>8.2} {:>9.0} {:>10.0}",
-                b.res_m, b.threads, b.frames, b.wall_s, b.frames_per_s, b.peak_rss_mib
-            ));
+        out.push("(stage seconds are in bench.json)".into());
+        if !self.builds.is_empty() {
+            out.push("whole builds (all stages, PNG decode, Parquet writing; fresh output directory):".into());
+            out.push(format!("{:>6} {:>3} {:>7} {:>8} {:>9} {:>10}", "res", "thr", "frames", "wall s", "frames/s", "peak MiB"));
+            for b in &self.builds {
+                out.push(format!(
+                    "{:>6} {:>3} {:>7} {:>8.2} {:>9.0} {:>10.0}",
+                    b.res_m, b.threads, b.frames, b.wall_s, b.frames_per_s, b.peak_rss_mib
+                ));
+            }
         }
         out
     }
