@@ -82,8 +82,15 @@ impl ResolvedConfig {
 }
 
 impl Config {
+    /// Parses a raw file. A `field.v_norm` the file does not set follows `bev.x_max_m` (SPEC:
+    /// v_norm = x_max), so changing the raster's extent keeps stored speeds in its units.
     pub fn parse_toml(text: &str) -> Result<Config, String> {
-        toml::from_str(text).map_err(|e| e.to_string())
+        let mut config: Config = toml::from_str(text).map_err(|e| e.to_string())?;
+        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| e.to_string())?;
+        if table.get("field").and_then(|f| f.get("v_norm")).is_none() {
+            config.field.v_norm = config.bev.x_max_m;
+        }
+        Ok(config)
     }
 
     pub fn resolve(self) -> Result<ResolvedConfig, String> {
@@ -143,6 +150,9 @@ mod tests {
         assert_eq!(partial.field.escape_speed, 2.0);
         assert_eq!(partial.field.v_norm, 5.0);
         assert!(Config::parse_toml("[bev]\nres_m = 0.0\n").unwrap().resolve().is_err());
+        // v_norm follows x_max unless set.
+        assert_eq!(Config::parse_toml("[bev]\nx_max_m = 3.0\n").unwrap().field.v_norm, 3.0);
+        assert_eq!(Config::parse_toml("[bev]\nx_max_m = 3.0\n[field]\nv_norm = 5.0\n").unwrap().field.v_norm, 5.0);
         assert!(Config::parse_toml("[pipeline]\nepisodes_per_shard = 0\n").unwrap().resolve().is_err());
     }
 }

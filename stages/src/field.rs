@@ -35,7 +35,8 @@ pub enum StoredDtype {
 pub struct FieldConfig {
     /// Escape magnitude s_esc outside reachable M_eff, in stored units.
     pub escape_speed: f64,
-    /// Normaliser of stored velocities (V = D_m u / v_norm); SPEC: v_norm = x_max.
+    /// Normaliser of stored velocities (V = D_m u / v_norm); SPEC: v_norm = x_max (the pipeline's
+    /// config sets it to `bev.x_max_m` unless the file gives it).
     pub v_norm: f64,
     pub epsilon: f64,
     pub dtype: StoredDtype,

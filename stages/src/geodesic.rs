@@ -101,8 +101,18 @@ pub fn geodesic_frame(
         }
         let goal =
             if is_anchor { Ok(anchor_goal(cand, g, &s.reach)) } else { alternative_goal(cand, g, &s.reach, cfg.alternative_snap_radius_m) };
-        match goal {
-            Ok(goal) => out.rows.push(solve_slot(bev, cand, out.rows.len() as u8, goal, agent, g, cfg, s)),
+        let solved = goal.and_then(|goal| {
+            let row = solve_slot(bev, cand, out.rows.len() as u8, goal, agent, g, cfg, s);
+            // Goals are chosen among the cells the agent reaches, so this holds by construction;
+            // checked all the same, as SPEC states it as the rule.
+            if row.agent_d_w.is_finite() {
+                Ok(row)
+            } else {
+                Err(format!("the agent cell does not reach the goal cell ({}, {})", row.goal_row, row.goal_col))
+            }
+        });
+        match solved {
+            Ok(row) => out.rows.push(row),
             Err(message) => out.rejects.push(reject(bev, split, cand.candidate, ReasonCode::CandidateGoalUnreachable, message)),
         }
     }
