@@ -85,12 +85,41 @@ fn families_appear_and_texts_name_targets(b: &Built) {
             assert!(g.slot > 0);
         }
     }
+    region_targets_are_ranked_first(&b.slots);
     for f in Family::ALL {
         if f == Family::Forward {
             continue; // off by default
         }
         assert!(seen.get(f.as_str()).copied().unwrap_or(0) > 0, "family {f} never appears in the default build: {seen:?}");
     }
+}
+
+/// SPEC 5.2 "region-family candidates are ranked first": in every frame's pool (candidate order),
+/// the first candidate of each visible region comes before the first candidate of any object
+/// (the other families of the same targets follow, regions again first).
+fn region_targets_are_ranked_first(slots: &[SlotRow]) {
+    let mut frames: BTreeMap<(&str, u32), Vec<&SlotRow>> = BTreeMap::new();
+    for s in slots {
+        frames.entry((s.episode_id.as_str(), s.frame_idx)).or_default().push(s);
+    }
+    let (mut regions_checked, mut frames_with_both) = (0, 0);
+    for pool in frames.values_mut() {
+        pool.sort_by_key(|s| s.candidate);
+        let (mut regions, mut objects) = (BTreeSet::new(), BTreeSet::new());
+        for s in pool.iter() {
+            let family = Family::parse(&s.family).unwrap();
+            if family.is_region() {
+                if regions.insert(s.region_id.unwrap()) {
+                    assert!(objects.is_empty(), "a region is first ranked after an object in {:?}", (&s.episode_id, s.frame_idx));
+                    regions_checked += 1;
+                }
+            } else if family.is_object() {
+                objects.insert(s.object_id.unwrap());
+            }
+        }
+        frames_with_both += usize::from(!regions.is_empty() && !objects.is_empty());
+    }
+    assert!(regions_checked > 0 && frames_with_both > 0, "the check saw {regions_checked} regions, {frames_with_both} mixed pools");
 }
 
 fn traj_end(t: &TargetRow) -> [f32; 2] {
