@@ -5,10 +5,10 @@
 //! the agent cell to the goal as cell centres, starting at the exact origin, resampled to N points
 //! uniform in arc length, Gaussian-smoothed with edges held and endpoints pinned), its raw length,
 //! and a discrete action: slot 0 keeps the official replay action; terminal slots STOP;
-//! toward-object slots whose path is shorter than the stop length STOP; otherwise the bearing of
-//! the first trajectory point at the lookahead radius (else the farthest) buckets into FORWARD /
-//! TURN_LEFT / TURN_RIGHT. A degenerate trajectory of any other alternative gets no label and is
-//! not training-eligible.
+//! toward-object slots that were stop-snapped or whose path is shorter than the stop length
+//! STOP; otherwise the bearing of the first trajectory point at the lookahead radius (else the
+//! farthest) buckets into FORWARD / TURN_LEFT / TURN_RIGHT. A degenerate trajectory of any other
+//! alternative gets no label and is not training-eligible.
 //!
 //! Invariants: the trajectory starts at (0, 0) and ends at the goal cell's centre; a zero-length
 //! path gives an all-zero trajectory.
@@ -18,7 +18,7 @@ use cofls_schemas::{Family, GeodesicRow, RasterGeometry, TargetRow};
 use serde::{Deserialize, Serialize};
 
 pub const NAME: &str = "targets";
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 
 pub const STOP: u8 = 0;
 pub const FORWARD: u8 = 1;
@@ -179,7 +179,9 @@ pub fn target_row(geo: &GeodesicRow, instruction: &str, official_action: u8, g: 
     let (action, theta, eligible) = match family {
         Some(Family::Anchor) => (Some(official_action), None, geo.stop_snapped || !short),
         Some(Family::Terminal) => (Some(STOP), None, true),
-        Some(Family::TowardObject) if short => (Some(STOP), None, true),
+        // Stop-snapped: the goal is where the agent stands (the path is at most the stub from the
+        // origin to an agent cell displaced into M_eff, whose bearing means nothing).
+        Some(Family::TowardObject) if short || geo.stop_snapped => (Some(STOP), None, true),
         _ if short => (None, None, false),
         _ => {
             let (a, th) = bucket_action(&traj, cfg);

@@ -238,3 +238,24 @@ fn field_cache_is_keyed_by_the_geometry_not_only_the_reachable_set() {
     let from_fresh = velocity_field(geo_fine, &fine, &cfg, &mut FieldScratch::default());
     assert!(from_reused.iter().zip(&from_fresh).all(|(a, b)| a.to_bits() == b.to_bits()));
 }
+
+/// Regression: a stop-snapped toward-object slot whose agent cell is not (0, K) (the agent stood
+/// just outside M_eff) has a path from the origin to that cell's centre, longer than the stop
+/// length; it was bucketed by the bearing of that stub (here TURN_RIGHT) instead of STOP.
+#[test]
+fn stop_snapped_approach_from_a_displaced_agent_cell_is_still_a_stop() {
+    let g = geometry();
+    let mut eff = vec![true; g.cells()];
+    eff[g.idx(0, g.k)] = false;
+    let mut bev = bev_from_eff(&g, &eff);
+    // bev's rule: the nearest M_eff cell within 0.3 m, ties to the lowest row, then column.
+    (bev.agent_row, bev.agent_col) = (0, g.k as u16 - 1);
+    let slots = [slot(0, "anchor", [3.0, 0.0], false), slot(1, "toward_object", [0.8, 0.2], true)];
+    let out = geodesic_frame(&bev, &slots, "s", 2, &g, &GeodesicConfig::default(), &mut GeodesicScratch::default());
+    let geo = &out.rows[1];
+    assert!(geo.stop_snapped);
+    let t = target_row(geo, "approach the chair", 1, &g, &TargetsConfig::default());
+    assert!(t.path_length_m > 0.05, "the stub from the origin to the agent cell");
+    assert_eq!(t.action, Some(STOP));
+    assert!(t.training_eligible);
+}
