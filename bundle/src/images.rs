@@ -41,35 +41,32 @@ fn kind(info: &png::OutputInfo) -> String {
     format!("{:?}/{}-bit", info.color_type, info.bit_depth as u8)
 }
 
+/// The decoded image must have this colour type, bit depth and size.
+fn check_shape(
+    info: &png::OutputInfo,
+    color: png::ColorType,
+    depth: png::BitDepth,
+    w: u32,
+    h: u32,
+    want_kind: &'static str,
+) -> Result<(), ImageError> {
+    if info.color_type == color && info.bit_depth == depth && info.width == w && info.height == h {
+        return Ok(());
+    }
+    Err(ImageError::Shape { got_w: info.width, got_h: info.height, got_kind: kind(info), want_w: w, want_h: h, want_kind })
+}
+
 /// Decodes an 8-bit RGB PNG of exactly `w` x `h`.
 pub fn decode_rgb8(bytes: &[u8], w: u32, h: u32) -> Result<Image<u8>, ImageError> {
     let (info, buf) = decode_raw(bytes)?;
-    if info.color_type != png::ColorType::Rgb || info.bit_depth != png::BitDepth::Eight || info.width != w || info.height != h {
-        return Err(ImageError::Shape {
-            got_w: info.width,
-            got_h: info.height,
-            got_kind: kind(&info),
-            want_w: w,
-            want_h: h,
-            want_kind: "Rgb/8-bit",
-        });
-    }
+    check_shape(&info, png::ColorType::Rgb, png::BitDepth::Eight, w, h, "Rgb/8-bit")?;
     Ok(Image { width: w, height: h, channels: 3, data: buf })
 }
 
 /// Decodes a 16-bit grayscale PNG of exactly `w` x `h` (depth in mm, or semantic ids).
 pub fn decode_gray16(bytes: &[u8], w: u32, h: u32) -> Result<Image<u16>, ImageError> {
     let (info, buf) = decode_raw(bytes)?;
-    if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Sixteen || info.width != w || info.height != h {
-        return Err(ImageError::Shape {
-            got_w: info.width,
-            got_h: info.height,
-            got_kind: kind(&info),
-            want_w: w,
-            want_h: h,
-            want_kind: "Grayscale/16-bit",
-        });
-    }
+    check_shape(&info, png::ColorType::Grayscale, png::BitDepth::Sixteen, w, h, "Grayscale/16-bit")?;
     let data = buf.chunks_exact(2).map(|b| u16::from_be_bytes([b[0], b[1]])).collect();
     Ok(Image { width: w, height: h, channels: 1, data })
 }

@@ -165,24 +165,18 @@ impl ShardData {
     /// Frees every part no later stage reads (memory is bounded by what is still needed).
     pub fn keep_only(&mut self, needed: &[Part]) {
         let keep = |p: Part| needed.contains(&p);
-        if !keep(Part::Episodes) {
-            self.episodes = None;
-        }
-        if !keep(Part::Frames) {
-            self.frames = None;
-        }
-        if !keep(Part::Obs) {
-            self.obs = None;
-        }
-        if !keep(Part::Slots) {
-            self.slots = None;
-        }
-        if !keep(Part::Bev) {
-            self.bev = None;
-        }
-        if !keep(Part::Geodesic) {
-            self.geodesic = None;
-        }
+        clear_unless(&mut self.episodes, keep(Part::Episodes));
+        clear_unless(&mut self.frames, keep(Part::Frames));
+        clear_unless(&mut self.obs, keep(Part::Obs));
+        clear_unless(&mut self.slots, keep(Part::Slots));
+        clear_unless(&mut self.bev, keep(Part::Bev));
+        clear_unless(&mut self.geodesic, keep(Part::Geodesic));
+    }
+}
+
+fn clear_unless<T>(part: &mut Option<T>, keep: bool) {
+    if !keep {
+        *part = None;
     }
 }
 
