@@ -58,23 +58,26 @@ impl FieldConfig {
 }
 
 /// Reusable buffers of one worker. Everything that depends only on the reachable set (which all
-/// slots of a frame share) and the geometry is cached for them: the escape directions and the
-/// stencil of each reachable cell.
+/// slots of a frame share), the geometry and the escape speed is cached for them: the scaled
+/// escape vectors and the stencil of each reachable cell.
 #[derive(Default)]
 pub struct FieldScratch {
     reach: Vec<bool>,
     cached_reach: Vec<bool>,
-    /// Unit vectors (v_fwd, v_lft) toward the nearest reachable cell; zero on reachable cells.
+    /// `s_esc` times the unit vectors (v_fwd, v_lft) toward the nearest reachable cell; zero on
+    /// reachable cells: the field of a slot before its reachable cells are written.
     escape: Vec<f32>,
     /// Reachable cells with the axis neighbours that are reachable too.
     stencils: Vec<Stencil>,
     nearest: Vec<u32>,
     dist: Vec<f32>,
     edt: Edt,
+    /// Row and column of every cell index (for the nearest sites).
+    cell_row_col: Vec<[u16; 2]>,
     /// The field being computed (f32, interleaved).
     v: Vec<f32>,
-    /// The geometry (rows, cols, res_m) the cached stencils and escapes are for.
-    cached_geometry: (usize, usize, f64),
+    /// What the cache is for: (rows, cols, res_m bits, escape speed bits).
+    cached_key: Option<(usize, usize, u64, u32)>,
 }
 
 /// A reachable cell with its gradient stencil: along each axis (rows = x_fwd, columns = y_lft)
@@ -91,33 +94,44 @@ struct Stencil {
 }
 
 impl FieldScratch {
-    /// Escape directions and stencils for `self.reach`.
-    fn update_for_reach(&mut self, g: &RasterGeometry) {
+    /// Escape vectors and stencils for `self.reach`.
+    fn update_for_reach(&mut self, g: &RasterGeometry, escape_speed: f32) {
         let n = g.cells();
+        if self.cell_row_col.len() != n {
+            self.cell_row_col.clear();
+            self.cell_row_col.extend((0..g.rows).flat_map(|r| (0..g.cols).map(move |c| [r as u16, c as u16])));
+        }
         self.nearest.resize(n, u32::MAX);
         self.dist.resize(n, 0.0);
         self.edt.run(&self.reach, g.rows, g.cols, &mut self.dist, Some(&mut self.nearest));
-        self.escape.clear();
-        self.escape.resize(2 * n, 0.0);
+        self.fill_escape(escape_speed);
         self.stencils.clear();
         let inv_res = (1.0 / g.res_m) as f32;
-        for r in 0..g.rows {
-            for c in 0..g.cols {
-                let i = r * g.cols + c;
-                if self.reach[i] {
-                    self.stencils.push(self.stencil(g, r, c, inv_res));
-                } else if self.nearest[i] != u32::MAX {
-                    // u32 division: the raster has fewer than 2^32 cells.
-                    let (site, cols) = (self.nearest[i], g.cols as u32);
-                    let (dx, dy) = ((site / cols) as f32 - r as f32, (site % cols) as f32 - c as f32);
-                    let inv = 1.0 / (dx * dx + dy * dy).sqrt();
-                    self.escape[2 * i] = dx * inv;
-                    self.escape[2 * i + 1] = dy * inv;
-                }
-            }
+        for (i, _) in self.reach.iter().enumerate().filter(|(_, &r)| r) {
+            self.stencils.push(self.stencil(g, i / g.cols, i % g.cols, inv_res));
         }
         self.cached_reach.clone_from(&self.reach);
-        self.cached_geometry = (g.rows, g.cols, g.res_m);
+    }
+
+    /// `s_esc (site - cell) / |site - cell|` for every unreachable cell with a nearest site, zero
+    /// elsewhere. The EDT's distance is that norm (it rounds like `sqrt` of the exact squared
+    /// distance), so its reciprocals come first, in a loop of their own that vectorises.
+    fn fill_escape(&mut self, escape_speed: f32) {
+        let n = self.reach.len();
+        for d in &mut self.dist {
+            *d = 1.0 / *d;
+        }
+        self.escape.clear();
+        self.escape.resize(2 * n, 0.0);
+        let cells = self.reach.iter().zip(&self.nearest).zip(&self.dist).zip(&self.cell_row_col);
+        for ((((&reachable, &site), &inv_d), &[row, col]), out) in cells.zip(self.escape.chunks_exact_mut(2)) {
+            let Some(&[site_row, site_col]) = self.cell_row_col.get(site as usize) else { continue };
+            if !reachable {
+                let (dx, dy) = (f32::from(site_row) - f32::from(row), f32::from(site_col) - f32::from(col));
+                out[0] = escape_speed * (dx * inv_d);
+                out[1] = escape_speed * (dy * inv_d);
+            }
+        }
     }
 
     fn stencil(&self, g: &RasterGeometry, r: usize, c: usize, inv_res: f32) -> Stencil {
@@ -149,14 +163,15 @@ fn same_reachable_set(d_w: &[f32], reach: &[bool]) -> bool {
 
 /// [`velocity_field`] into `s.v`.
 fn fill_velocity_field(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) {
-    if s.cached_geometry != (g.rows, g.cols, g.res_m) || !same_reachable_set(&geo.d_w, &s.cached_reach) {
+    let esc = cfg.escape_speed as f32;
+    let key = Some((g.rows, g.cols, g.res_m.to_bits(), esc.to_bits()));
+    if s.cached_key != key || !same_reachable_set(&geo.d_w, &s.cached_reach) {
         s.reach.clear();
         s.reach.extend(geo.d_w.iter().map(|d| d.is_finite()));
-        s.update_for_reach(g);
+        s.update_for_reach(g, esc);
+        s.cached_key = key;
     }
-    let esc = cfg.escape_speed as f32;
-    s.v.clear();
-    s.v.extend(s.escape.iter().map(|e| esc * e));
+    s.v.clone_from(&s.escape);
     let inv_norm = (1.0 / cfg.v_norm) as f32;
     let eps = cfg.epsilon as f32;
     let (d_w, d_m, pred) = (&geo.d_w[..], &geo.d_m[..], &geo.pred[..]);
