@@ -127,7 +127,7 @@ pub fn bev_frame(frame: &FrameRow, depth_mm: &[u16], nav: &NavIndex, ctx: &BevCo
     let free_range = column_free_ranges(depth_mm, ctx);
     mark_visible(&free_range, ctx, s);
     s.eff.clear();
-    s.eff.extend((0..n).map(|i| s.free[i] && s.vis[i]));
+    s.eff.extend(s.free.iter().zip(&s.vis).map(|(&free, &vis)| free & vis));
     let Some((agent_row, agent_col)) = agent_cell(&s.eff, g, ctx.cfg.agent_cell_search_m) else {
         return Err(RejectRow {
             stage: NAME.to_string(),
@@ -149,17 +149,21 @@ pub fn bev_frame(frame: &FrameRow, depth_mm: &[u16], nav: &NavIndex, ctx: &BevCo
     s.edt.run(&s.eff, g.rows, g.cols, &mut d_obs, None);
     d_free.iter_mut().for_each(|d| *d *= res);
     d_obs.iter_mut().for_each(|d| *d *= res);
-    let mask: Vec<u8> = (0..n)
-        .map(|i| u8::from(s.free[i]) * mask_bits::FREE + u8::from(s.vis[i]) * mask_bits::VIS + u8::from(s.eff[i]) * mask_bits::EFF)
+    let mask: Vec<u8> = s
+        .free
+        .iter()
+        .zip(&s.vis)
+        .map(|(&free, &vis)| u8::from(free) * mask_bits::FREE + u8::from(vis) * mask_bits::VIS + u8::from(free & vis) * mask_bits::EFF)
         .collect();
+    let count = |cells: &[bool]| cells.iter().filter(|&&b| b).count() as u32;
     Ok(BevRow {
         episode_id: frame.episode_id.clone(),
         frame_idx: frame.frame_idx,
         agent_row: agent_row as u16,
         agent_col: agent_col as u16,
-        n_free: s.free.iter().filter(|&&b| b).count() as u32,
-        n_vis: s.vis.iter().filter(|&&b| b).count() as u32,
-        n_eff: s.eff.iter().filter(|&&b| b).count() as u32,
+        n_free: count(&s.free),
+        n_vis: count(&s.vis),
+        n_eff: count(&s.eff),
         mask,
         d_free,
         d_obs,
@@ -294,8 +298,13 @@ fn mark_visible(free_range: &[f64], ctx: &BevContext, s: &mut BevScratch) {
     let g = &ctx.geometry;
     let n = g.cells();
     let margin = ctx.cfg.visibility_margin_m;
+    let limits: Vec<f64> = free_range.iter().map(|r| r + margin).collect();
+    let cells = ctx.in_sector.iter().zip(&ctx.range_m).zip(&ctx.column);
     s.vis.clear();
-    s.vis.extend((0..n).map(|i| ctx.in_sector[i] && f64::from(ctx.range_m[i]) <= free_range[ctx.column[i] as usize] + margin));
+    s.vis.extend(cells.map(|((&in_sector, &range), &column)| {
+        // Most of the raster is outside the sector: the short circuit skips their lookups.
+        in_sector && limits.get(usize::from(column)).is_some_and(|&limit| f64::from(range) <= limit)
+    }));
     for _ in 0..ctx.cfg.visibility_dilation_cells {
         s.vis_dilated.resize(n, false);
         dilate8(&s.vis, g.rows, g.cols, &mut s.vis_dilated);
