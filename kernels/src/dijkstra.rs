@@ -586,13 +586,37 @@ impl GridDijkstra {
     /// cleared and refilled. Errors (outputs untouched): no prepared grid, wrong lengths, goal
     /// out of range or impassable.
     pub fn run_from(&mut self, goal: usize, dist: &mut [f32], pred: &mut [u8], settled: &mut Vec<u32>) -> Result<(), DijkstraError> {
+        let cells = self.grid.rows * self.grid.cols;
+        if self.grid.valid && (dist.len() != cells || pred.len() != cells) {
+            return Err(DijkstraError::LengthMismatch { cells });
+        }
+        let goal_p = self.check_goal(goal)?;
+        dist.fill(f32::INFINITY);
+        pred.fill(PRED_NONE);
+        self.solve(goal_p, dist, pred, settled);
+        Ok(())
+    }
+
+    /// [`GridDijkstra::run_from`] into vectors it clears and sizes itself: for fresh outputs,
+    /// which are then written in one pass instead of two. Errors (outputs untouched): no prepared
+    /// grid, goal out of range or impassable.
+    pub fn run_from_into(&mut self, goal: usize, dist: &mut Vec<f32>, pred: &mut Vec<u8>, settled: &mut Vec<u32>) -> Result<(), DijkstraError> {
+        let goal_p = self.check_goal(goal)?;
+        let cells = self.grid.rows * self.grid.cols;
+        dist.clear();
+        dist.resize(cells, f32::INFINITY);
+        pred.clear();
+        pred.resize(cells, PRED_NONE);
+        self.solve(goal_p, dist, pred, settled);
+        Ok(())
+    }
+
+    /// The padded index of a valid goal of the prepared grid.
+    fn check_goal(&self, goal: usize) -> Result<usize, DijkstraError> {
         if !self.grid.valid {
             return Err(DijkstraError::NotPrepared);
         }
         let cells = self.grid.rows * self.grid.cols;
-        if dist.len() != cells || pred.len() != cells {
-            return Err(DijkstraError::LengthMismatch { cells });
-        }
         if goal >= cells {
             return Err(DijkstraError::GoalOutOfRange { goal, cells });
         }
@@ -600,6 +624,12 @@ impl GridDijkstra {
         if self.grid.cells[goal_p][0] != f32::INFINITY {
             return Err(DijkstraError::GoalImpassable { goal });
         }
+        Ok(goal_p)
+    }
+
+    /// The run from a checked goal into outputs of the grid's size that hold +inf and
+    /// [`PRED_NONE`].
+    fn solve(&mut self, goal_p: usize, dist: &mut [f32], pred: &mut [u8], settled: &mut Vec<u32>) {
         if self.visited.len() < self.grid.open_cells {
             self.visited.resize(self.grid.open_cells, 0);
         }
@@ -607,8 +637,6 @@ impl GridDijkstra {
             Some(plan) => self.run_buckets(goal_p, &plan),
             None => None,
         };
-        dist.fill(f32::INFINITY);
-        pred.fill(PRED_NONE);
         settled.clear();
         let Some(visited) = visited else {
             // Cost ratio too large for the bucket array, or keys out of the proven-exact range:
@@ -616,14 +644,14 @@ impl GridDijkstra {
             self.grid.reset_all();
             self.run_heap(goal_p, dist, pred, settled);
             self.grid.reset_all();
-            return Ok(());
+            return;
         };
         // Outputs from the settled cells, which also go back to +inf (no other cell was touched).
         settled.resize(visited, 0);
         let g = &mut self.grid;
         let n = g.cells.len();
         let (g_cells, cell_of) = (&mut g.cells[..], &g.cell_of_padded[..n]);
-        let Some(mask) = n.checked_sub(1) else { return Ok(()) };
+        let Some(mask) = n.checked_sub(1) else { return };
         // Output code of each packed predecessor field.
         let codes: [u8; 16] = std::array::from_fn(|f| if f as u32 == PACKED_NONE { PRED_NONE } else { f as u8 });
         for (&visit, out) in self.visited[..visited].iter().zip(settled.iter_mut()) {
@@ -637,7 +665,6 @@ impl GridDijkstra {
             g_cells[i][0] = f32::INFINITY;
             *out = cell;
         }
-        Ok(())
     }
 
     fn key_limit(&self) -> u64 {
@@ -1179,6 +1206,11 @@ mod tests {
                 let r = single.run(&case.passable, &case.cost, rows, cols, case.res_m, goal, &mut d2, &mut p2, &mut s2);
                 assert_eq!(r, Ok(()));
                 assert!(d1.iter().zip(&d2).all(|(a, b)| a.to_bits() == b.to_bits()));
+                // Into vectors of another length and content: cleared, sized and filled.
+                let (mut d3, mut p3, mut s3) = (vec![7.0f32; 5], vec![3u8; n + 9], vec![1, 2]);
+                assert_eq!(prepared.run_from_into(goal, &mut d3, &mut p3, &mut s3), Ok(()));
+                assert!(d3.len() == n && d3.iter().zip(&d2).all(|(a, b)| a.to_bits() == b.to_bits()));
+                assert_eq!((&p3, &s3), (&p2, &s2));
                 assert_eq!((p1, s1), (p2, s2));
             }
         }
@@ -1195,6 +1227,10 @@ mod tests {
         assert_eq!(d.run_from(4, &mut dist, &mut pred, &mut settled), Err(DijkstraError::GoalOutOfRange { goal: 4, cells: 4 }));
         assert_eq!(d.run_from(0, &mut dist[..3], &mut pred, &mut settled), Err(DijkstraError::LengthMismatch { cells: 4 }));
         assert_eq!((dist, pred, settled.clone()), ([5.0; 4], [9; 4], vec![3]));
+        let (mut dist_v, mut pred_v) = (vec![5.0f32; 2], vec![9u8; 2]);
+        assert_eq!(d.run_from_into(2, &mut dist_v, &mut pred_v, &mut settled), Err(DijkstraError::GoalImpassable { goal: 2 }));
+        assert_eq!(d.run_from_into(4, &mut dist_v, &mut pred_v, &mut settled), Err(DijkstraError::GoalOutOfRange { goal: 4, cells: 4 }));
+        assert_eq!((dist_v, pred_v, settled.clone()), (vec![5.0; 2], vec![9; 2], vec![3]));
         // A failed prepare leaves no grid behind.
         assert!(matches!(d.prepare(&passable, &[1.0, 0.5, 0.0, 3.0], 2, 2, 0.1), Err(DijkstraError::InvalidCost { index: 1, .. })));
         assert_eq!(d.run_from(0, &mut dist, &mut pred, &mut settled), Err(DijkstraError::NotPrepared));

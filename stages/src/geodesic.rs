@@ -250,13 +250,12 @@ struct Solved {
 
 fn dijkstra_from(goal: usize, g: &RasterGeometry, s: &mut GeodesicScratch) -> Solved {
     let n = g.cells();
-    let mut d_w = vec![f32::INFINITY; n];
-    let mut pred = vec![PRED_NONE; n];
+    let (mut d_w, mut pred) = (Vec::new(), Vec::new());
     // On the frame's prepared grid the solver fails only for an impassable goal (or a bug), and
     // a failure leaves every cell unreachable rather than panicking.
-    if s.dijkstra.run_from(goal, &mut d_w, &mut pred, &mut s.settled).is_err() {
-        d_w.iter_mut().for_each(|d| *d = f32::INFINITY);
-        pred.iter_mut().for_each(|p| *p = PRED_NONE);
+    if s.dijkstra.run_from_into(goal, &mut d_w, &mut pred, &mut s.settled).is_err() {
+        d_w = vec![f32::INFINITY; n];
+        pred = vec![PRED_NONE; n];
         s.settled.clear();
     }
     // tree_path_lengths sets every cell (INFINITY off the settled ones, which stay so in metres).
