@@ -203,12 +203,14 @@ fn first_true_near(lo: i64, hi: i64, guess: f64, pred: impl Fn(i64) -> bool) -> 
     }
     // `as` saturates (NaN gives 0): a cheap integer guess, no libm `floor` call.
     let start = (guess as i64).clamp(lo, hi);
-    // Fast path, without a data-dependent branch: when the guess is right to within a cell (the
-    // usual case), the answer is `start` or `start + 1`, decided by `pred(start)`.
+    // Fast path: when the guess is right to within a cell (the usual case), the answer is
+    // `start` (pred(start), not pred(start - 1)) or `start + 1` (not pred(start), but
+    // pred(start + 1)): two evaluations of the predicate.
     if lo < start && start < hi {
-        let (before, at, after) = (pred(start - 1), pred(start), pred(start + 1));
-        if !before && after {
-            return start + i64::from(!at);
+        let at = pred(start);
+        let (neighbour, answer) = if at { (start - 1, start) } else { (start + 1, start + 1) };
+        if pred(neighbour) != at {
+            return answer;
         }
     }
     // Bracket: `below` is false (or lo - 1), `above` is true (or hi + 1).

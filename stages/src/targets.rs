@@ -93,13 +93,15 @@ pub fn backtrack(geo: &GeodesicRow, g: &RasterGeometry) -> Vec<[f64; 2]> {
     pts
 }
 
-pub fn polyline_length(pts: &[[f64; 2]]) -> f64 {
-    pts.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum()
+/// Segment lengths of a polyline, in order.
+fn segment_lengths(pts: &[[f64; 2]]) -> impl Iterator<Item = f64> + '_ {
+    pts.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
 }
 
-/// `n` points uniform in arc length along the polyline (first and last are its endpoints).
-pub fn resample(pts: &[[f64; 2]], n: usize) -> Vec<[f64; 2]> {
-    let total = polyline_length(pts);
+/// `n` points uniform in arc length along the polyline (first and last are its endpoints), given
+/// its segment lengths.
+fn resample(pts: &[[f64; 2]], lengths: &[f64], n: usize) -> Vec<[f64; 2]> {
+    let total: f64 = lengths.iter().sum();
     if total == 0.0 || pts.len() < 2 {
         return vec![pts.first().copied().unwrap_or([0.0, 0.0]); n];
     }
@@ -108,7 +110,7 @@ pub fn resample(pts: &[[f64; 2]], n: usize) -> Vec<[f64; 2]> {
     for k in 0..n {
         let s = total * k as f64 / (n - 1) as f64;
         loop {
-            let len = (pts[seg + 1][0] - pts[seg][0]).hypot(pts[seg + 1][1] - pts[seg][1]);
+            let len = lengths[seg];
             if s <= seg_start + len || seg + 2 >= pts.len() {
                 let t = if len > 0.0 { ((s - seg_start) / len).clamp(0.0, 1.0) } else { 0.0 };
                 out.push([pts[seg][0] + t * (pts[seg + 1][0] - pts[seg][0]), pts[seg][1] + t * (pts[seg + 1][1] - pts[seg][1])]);
@@ -172,8 +174,9 @@ pub fn bucket_action(traj: &[[f64; 2]], cfg: &TargetsConfig) -> (u8, f64) {
 /// The `targets` row of a slot.
 pub fn target_row(geo: &GeodesicRow, instruction: &str, official_action: u8, g: &RasterGeometry, cfg: &TargetsConfig) -> TargetRow {
     let raw = backtrack(geo, g);
-    let length = polyline_length(&raw);
-    let traj = smooth(&resample(&raw, cfg.trajectory_points), cfg.smoothing_sigma_samples);
+    let lengths: Vec<f64> = segment_lengths(&raw).collect();
+    let length: f64 = lengths.iter().sum();
+    let traj = smooth(&resample(&raw, &lengths, cfg.trajectory_points), cfg.smoothing_sigma_samples);
     let family = Family::parse(&geo.family);
     let short = length < cfg.stop_path_length_m;
     let (action, theta, eligible) = match family {
