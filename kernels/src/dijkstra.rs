@@ -494,6 +494,9 @@ pub struct GridDijkstra {
     heap: BinaryHeap<Reverse<(u32, u32, u8)>>,
     /// Settled cells of the current run (as their settling entries).
     visited: Vec<Packed>,
+    /// Tree path lengths in cells of the current run, by padded index (read only at settled
+    /// predecessors, which are written first).
+    tree_cells: Vec<f32>,
     #[cfg(test)]
     force_heap: bool,
     #[cfg(test)]
@@ -514,6 +517,7 @@ impl Default for GridDijkstra {
             pending: Box::new([Pending::default(); PENDING_CAP]),
             heap: BinaryHeap::new(),
             visited: Vec::new(),
+            tree_cells: Vec::new(),
             #[cfg(test)]
             force_heap: false,
             #[cfg(test)]
@@ -593,21 +597,33 @@ impl GridDijkstra {
         let goal_p = self.check_goal(goal)?;
         dist.fill(f32::INFINITY);
         pred.fill(PRED_NONE);
-        self.solve(goal_p, dist, pred, settled);
+        self.solve(goal_p, dist, pred, None, settled);
         Ok(())
     }
 
-    /// [`GridDijkstra::run_from`] into vectors it clears and sizes itself: for fresh outputs,
-    /// which are then written in one pass instead of two. Errors (outputs untouched): no prepared
-    /// grid, goal out of range or impassable.
-    pub fn run_from_into(&mut self, goal: usize, dist: &mut Vec<f32>, pred: &mut Vec<u8>, settled: &mut Vec<u32>) -> Result<(), DijkstraError> {
+    /// [`GridDijkstra::run_from`] into vectors it clears and sizes itself (for fresh outputs,
+    /// which are then written in one pass instead of two), plus `path_m`: the length in metres of
+    /// each settled cell's predecessor chain, `res_m * D_pix` with `D_pix` exactly as
+    /// [`tree_path_lengths`] accumulates it, `f32::INFINITY` elsewhere; computed while the
+    /// outputs are written. Errors (outputs untouched): no prepared grid, goal out of range or
+    /// impassable.
+    pub fn run_from_into(
+        &mut self,
+        goal: usize,
+        dist: &mut Vec<f32>,
+        pred: &mut Vec<u8>,
+        path_m: &mut Vec<f32>,
+        settled: &mut Vec<u32>,
+    ) -> Result<(), DijkstraError> {
         let goal_p = self.check_goal(goal)?;
         let cells = self.grid.rows * self.grid.cols;
-        dist.clear();
-        dist.resize(cells, f32::INFINITY);
+        for (out, fill) in [(&mut *dist, f32::INFINITY), (&mut *path_m, f32::INFINITY)] {
+            out.clear();
+            out.resize(cells, fill);
+        }
         pred.clear();
         pred.resize(cells, PRED_NONE);
-        self.solve(goal_p, dist, pred, settled);
+        self.solve(goal_p, dist, pred, Some(path_m), settled);
         Ok(())
     }
 
@@ -628,8 +644,8 @@ impl GridDijkstra {
     }
 
     /// The run from a checked goal into outputs of the grid's size that hold +inf and
-    /// [`PRED_NONE`].
-    fn solve(&mut self, goal_p: usize, dist: &mut [f32], pred: &mut [u8], settled: &mut Vec<u32>) {
+    /// [`PRED_NONE`] (and +inf in `path_m`, when given).
+    fn solve(&mut self, goal_p: usize, dist: &mut [f32], pred: &mut [u8], path_m: Option<&mut [f32]>, settled: &mut Vec<u32>) {
         if self.visited.len() < self.grid.open_cells {
             self.visited.resize(self.grid.open_cells, 0);
         }
@@ -644,26 +660,71 @@ impl GridDijkstra {
             self.grid.reset_all();
             self.run_heap(goal_p, dist, pred, settled);
             self.grid.reset_all();
+            if let Some(path_m) = path_m {
+                tree_path_lengths(pred, settled, self.grid.rows, self.grid.cols, path_m);
+                settled.iter().for_each(|&i| path_m[i as usize] *= self.grid.res_m);
+            }
             return;
         };
-        // Outputs from the settled cells, which also go back to +inf (no other cell was touched).
         settled.resize(visited, 0);
+        match path_m {
+            Some(path_m) => self.write_outputs::<true>(visited, dist, pred, path_m, settled),
+            None => self.write_outputs::<false>(visited, dist, pred, &mut [], settled),
+        }
+    }
+
+    /// The outputs from the settled cells, in settle order (which also puts them back to +inf:
+    /// no other cell was touched); with `LENGTHS`, the tree path lengths too, from those of the
+    /// predecessors (settled earlier), kept unscaled in padded layout in `self.tree_cells`.
+    fn write_outputs<const LENGTHS: bool>(
+        &mut self,
+        visited: usize,
+        dist: &mut [f32],
+        pred: &mut [u8],
+        path_m: &mut [f32],
+        settled: &mut [u32],
+    ) {
         let g = &mut self.grid;
         let n = g.cells.len();
-        let (g_cells, cell_of) = (&mut g.cells[..], &g.cell_of_padded[..n]);
+        if LENGTHS && self.tree_cells.len() != n {
+            self.tree_cells.clear();
+            self.tree_cells.resize(n, 0.0);
+        }
+        let (g_cells, cell_of, tree) = (&mut g.cells[..], &g.cell_of_padded[..n], &mut self.tree_cells[..]);
         let Some(mask) = n.checked_sub(1) else { return };
-        // Output code of each packed predecessor field.
+        // Per packed predecessor field: the output code, and (for the lengths) the padded offset
+        // of the predecessor and the step length in cells (0 and 0 for the goal's field).
         let codes: [u8; 16] = std::array::from_fn(|f| if f as u32 == PACKED_NONE { PRED_NONE } else { f as u8 });
-        for (&visit, out) in self.visited[..visited].iter().zip(settled.iter_mut()) {
-            let (u, code) = ((visit & CELL_MASK) as usize, codes[(visit >> CELL_BITS) as usize & 15]);
+        let offsets: [usize; 16] = std::array::from_fn(|f| if f < 8 { move_offset(f, g.padded_cols) } else { 0 });
+        let steps: [f32; 16] = std::array::from_fn(|f| {
+            if f >= 8 {
+                0.0
+            } else if step_is_diagonal(f) {
+                std::f32::consts::SQRT_2
+            } else {
+                1.0
+            }
+        });
+        let res_m = g.res_m;
+        for (k, (&visit, out)) in self.visited[..visited].iter().zip(settled.iter_mut()).enumerate() {
+            let (u, field) = ((visit & CELL_MASK) as usize, (visit >> CELL_BITS) as usize & 15);
             let i = u & mask;
-            let cell = cell_of[i];
-            if let (Some(d), Some(p)) = (dist.get_mut(cell as usize), pred.get_mut(cell as usize)) {
+            let cell = cell_of[i] as usize;
+            if let (Some(d), Some(p)) = (dist.get_mut(cell), pred.get_mut(cell)) {
                 *d = -g_cells[i][0];
-                *p = code;
+                *p = codes[field];
             }
             g_cells[i][0] = f32::INFINITY;
-            *out = cell;
+            *out = cell as u32;
+            if LENGTHS {
+                // The goal (settled first) is the root: length 0, whatever the scratch holds.
+                let before = if k == 0 { 0.0 } else { tree[i.wrapping_add(offsets[field]) & mask] };
+                let length = before + steps[field];
+                tree[i] = length;
+                if let Some(m) = path_m.get_mut(cell) {
+                    *m = length * res_m;
+                }
+            }
         }
     }
 
@@ -1206,11 +1267,31 @@ mod tests {
                 let r = single.run(&case.passable, &case.cost, rows, cols, case.res_m, goal, &mut d2, &mut p2, &mut s2);
                 assert_eq!(r, Ok(()));
                 assert!(d1.iter().zip(&d2).all(|(a, b)| a.to_bits() == b.to_bits()));
-                // Into vectors of another length and content: cleared, sized and filled.
-                let (mut d3, mut p3, mut s3) = (vec![7.0f32; 5], vec![3u8; n + 9], vec![1, 2]);
-                assert_eq!(prepared.run_from_into(goal, &mut d3, &mut p3, &mut s3), Ok(()));
-                assert!(d3.len() == n && d3.iter().zip(&d2).all(|(a, b)| a.to_bits() == b.to_bits()));
-                assert_eq!((&p3, &s3), (&p2, &s2));
+                // Into vectors of another length and content: cleared, sized and filled; the
+                // path lengths are tree_path_lengths' in metres, on the bucket and heap paths.
+                let mut lengths = vec![0f32; n];
+                tree_path_lengths(&p2, &s2, rows, cols, &mut lengths);
+                let want_m: Vec<u32> = lengths.iter().map(|l| (l * case.res_m).to_bits()).collect();
+                for heap in [false, true] {
+                    prepared.force_heap = heap;
+                    let (mut d3, mut p3, mut m3, mut s3) = (vec![7.0f32; 5], vec![3u8; n + 9], vec![2.0f32; 1], vec![1, 2]);
+                    assert_eq!(prepared.run_from_into(goal, &mut d3, &mut p3, &mut m3, &mut s3), Ok(()));
+                    assert!(d3.len() == n && d3.iter().zip(&d2).all(|(a, b)| a.to_bits() == b.to_bits()));
+                    assert_eq!(p3, p2);
+                    // The heap settles ties in another order.
+                    if heap {
+                        s3.sort_unstable();
+                        assert_eq!(s3, {
+                            let mut s = s2.clone();
+                            s.sort_unstable();
+                            s
+                        });
+                    } else {
+                        assert_eq!(s3, s2);
+                    }
+                    assert_eq!(m3.iter().map(|m| m.to_bits()).collect::<Vec<_>>(), want_m, "heap path {heap}");
+                }
+                prepared.force_heap = false;
                 assert_eq!((p1, s1), (p2, s2));
             }
         }
@@ -1227,10 +1308,12 @@ mod tests {
         assert_eq!(d.run_from(4, &mut dist, &mut pred, &mut settled), Err(DijkstraError::GoalOutOfRange { goal: 4, cells: 4 }));
         assert_eq!(d.run_from(0, &mut dist[..3], &mut pred, &mut settled), Err(DijkstraError::LengthMismatch { cells: 4 }));
         assert_eq!((dist, pred, settled.clone()), ([5.0; 4], [9; 4], vec![3]));
-        let (mut dist_v, mut pred_v) = (vec![5.0f32; 2], vec![9u8; 2]);
-        assert_eq!(d.run_from_into(2, &mut dist_v, &mut pred_v, &mut settled), Err(DijkstraError::GoalImpassable { goal: 2 }));
-        assert_eq!(d.run_from_into(4, &mut dist_v, &mut pred_v, &mut settled), Err(DijkstraError::GoalOutOfRange { goal: 4, cells: 4 }));
-        assert_eq!((dist_v, pred_v, settled.clone()), (vec![5.0; 2], vec![9; 2], vec![3]));
+        let (mut dist_v, mut pred_v, mut path_v) = (vec![5.0f32; 2], vec![9u8; 2], vec![4.0f32]);
+        let r = d.run_from_into(2, &mut dist_v, &mut pred_v, &mut path_v, &mut settled);
+        assert_eq!(r, Err(DijkstraError::GoalImpassable { goal: 2 }));
+        let r = d.run_from_into(4, &mut dist_v, &mut pred_v, &mut path_v, &mut settled);
+        assert_eq!(r, Err(DijkstraError::GoalOutOfRange { goal: 4, cells: 4 }));
+        assert_eq!((dist_v, pred_v, path_v, settled.clone()), (vec![5.0; 2], vec![9; 2], vec![4.0], vec![3]));
         // A failed prepare leaves no grid behind.
         assert!(matches!(d.prepare(&passable, &[1.0, 0.5, 0.0, 3.0], 2, 2, 0.1), Err(DijkstraError::InvalidCost { index: 1, .. })));
         assert_eq!(d.run_from(0, &mut dist, &mut pred, &mut settled), Err(DijkstraError::NotPrepared));

@@ -18,7 +18,7 @@
 //! predecessor chain of every reachable cell ends at the goal.
 
 use cofls_bundle::ReasonCode;
-use cofls_kernels::dijkstra::{tree_path_lengths, GridDijkstra, PRED_NONE};
+use cofls_kernels::dijkstra::{GridDijkstra, PRED_NONE};
 use cofls_kernels::grid::reachable_from;
 use cofls_schemas::{mask_bits, BevRow, Family, GeodesicRow, RasterGeometry, RejectRow, SlotRow};
 use serde::{Deserialize, Serialize};
@@ -249,23 +249,14 @@ struct Solved {
 }
 
 fn dijkstra_from(goal: usize, g: &RasterGeometry, s: &mut GeodesicScratch) -> Solved {
-    let n = g.cells();
-    let (mut d_w, mut pred) = (Vec::new(), Vec::new());
+    let (mut d_w, mut pred, mut d_m) = (Vec::new(), Vec::new(), Vec::new());
     // On the frame's prepared grid the solver fails only for an impassable goal (or a bug), and
-    // a failure leaves every cell unreachable rather than panicking.
-    if s.dijkstra.run_from_into(goal, &mut d_w, &mut pred, &mut s.settled).is_err() {
-        d_w = vec![f32::INFINITY; n];
-        pred = vec![PRED_NONE; n];
+    // a failure leaves every cell unreachable rather than panicking. D_m = res * D_pix comes
+    // with the run (the grid was prepared with `res` as f32).
+    if s.dijkstra.run_from_into(goal, &mut d_w, &mut pred, &mut d_m, &mut s.settled).is_err() {
+        let n = g.cells();
+        (d_w, pred, d_m) = (vec![f32::INFINITY; n], vec![PRED_NONE; n], vec![f32::INFINITY; n]);
         s.settled.clear();
-    }
-    // tree_path_lengths sets every cell (INFINITY off the settled ones, which stay so in metres).
-    let mut d_m = vec![0f32; n];
-    tree_path_lengths(&pred, &s.settled, g.rows, g.cols, &mut d_m);
-    let res = g.res_m as f32;
-    for &i in &s.settled {
-        if let Some(d) = d_m.get_mut(i as usize) {
-            *d *= res;
-        }
     }
     Solved { d_w, d_m, pred }
 }
