@@ -154,8 +154,17 @@ fn prepare_frame(bev: &BevRow, g: &RasterGeometry, cfg: &GeodesicConfig, s: &mut
     let _ = s.dijkstra.prepare(&s.eff, &s.cost, g.rows, g.cols, g.res_m as f32);
 }
 
-/// The reachable cell nearest an ego point (ties: lowest row, then column), with its distance.
+/// The reachable cell nearest an ego point (ties: lowest row, then column), with its distance:
+/// windowed searches of growing radius (the first that finds a cell has found the nearest),
+/// then, for points far outside the raster, the whole raster.
 fn nearest_reachable(p: [f64; 2], g: &RasterGeometry, reach: &[bool]) -> Option<(usize, f64)> {
+    let mut radius_m = 8.0 * g.res_m;
+    while radius_m < 4.0 * g.x_max_m {
+        if let Some(found) = nearest_reachable_within(p, g, reach, radius_m) {
+            return Some(found);
+        }
+        radius_m *= 2.0;
+    }
     nearest_reachable_in(p, g, reach, 0..g.rows, 0..g.cols)
 }
 
@@ -358,9 +367,13 @@ mod tests {
             } else {
                 [unit() * 2.6 - 0.3, unit() * 4.6 - 2.3]
             };
+            // Some far beyond the raster (the growing windows give up and scan it all).
+            let p = if trial % 11 == 0 { [p[0] * 10.0, p[1] * 10.0] } else { p };
             let radius_m = [0.0, 0.05, 0.1, 0.5, 3.0][trial % 7 % 5] + 1e-9;
-            let expected = nearest_reachable(p, &g, &reach).filter(|&(_, d)| d <= radius_m);
+            let full_scan = nearest_reachable_in(p, &g, &reach, 0..g.rows, 0..g.cols);
+            let expected = full_scan.filter(|&(_, d)| d <= radius_m);
             assert_eq!(nearest_reachable_within(p, &g, &reach, radius_m), expected, "{p:?} r {radius_m}");
+            assert_eq!(nearest_reachable(p, &g, &reach), full_scan, "{p:?}");
         }
     }
 }
