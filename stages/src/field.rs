@@ -72,10 +72,14 @@ pub struct FieldScratch {
     nearest: Vec<u32>,
     dist: Vec<f32>,
     edt: Edt,
+    /// `escape` in f16, the stored field of a slot before its reachable cells are written.
+    escape_f16: Vec<f16>,
     /// Row and column of every cell index (for the nearest sites).
     cell_row_col: Vec<[u16; 2]>,
-    /// The field being computed (f32, interleaved).
-    v: Vec<f32>,
+    /// The field at the reachable cells of the slot being computed, in stencil order (f32 and
+    /// f16, interleaved): computed compactly, then scattered into a copy of the escape field.
+    reachable_v: Vec<f32>,
+    reachable_v_f16: Vec<f16>,
     /// What the cache is for: (rows, cols, res_m bits, escape speed bits).
     cached_key: Option<(usize, usize, u64, u32)>,
 }
@@ -105,6 +109,9 @@ impl FieldScratch {
         self.dist.resize(n, 0.0);
         self.edt.run(&self.reach, g.rows, g.cols, &mut self.dist, Some(&mut self.nearest));
         self.fill_escape(escape_speed);
+        self.escape_f16.clear();
+        self.escape_f16.resize(self.escape.len(), f16::ZERO);
+        self.escape_f16.convert_from_f32_slice(&self.escape);
         self.stencils.clear();
         let inv_res = (1.0 / g.res_m) as f32;
         for (i, _) in self.reach.iter().enumerate().filter(|(_, &r)| r) {
@@ -151,8 +158,19 @@ impl FieldScratch {
 
 /// The velocity field of one slot, in f32 (components interleaved (v_fwd, v_lft)).
 pub fn velocity_field(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) -> Vec<f32> {
-    fill_velocity_field(geo, g, cfg, s);
-    s.v.clone()
+    fill_reachable_values(geo, g, cfg, s);
+    scatter(s.escape.clone(), &s.stencils, &s.reachable_v)
+}
+
+/// The escape field with the values of the reachable cells written in.
+fn scatter<T: Copy>(mut field: Vec<T>, stencils: &[Stencil], reachable_v: &[T]) -> Vec<T> {
+    for (st, v) in stencils.iter().zip(reachable_v.chunks_exact(2)) {
+        let i = st.i as usize;
+        if let Some(out) = field.get_mut(2 * i..2 * i + 2) {
+            out.copy_from_slice(v);
+        }
+    }
+    field
 }
 
 /// Whether the finite cells of `d_w` are exactly `reach` (without early exit, so it vectorises:
@@ -161,8 +179,9 @@ fn same_reachable_set(d_w: &[f32], reach: &[bool]) -> bool {
     d_w.len() == reach.len() && d_w.iter().zip(reach).fold(0u8, |diff, (d, &r)| diff | u8::from(d.is_finite() != r)) == 0
 }
 
-/// [`velocity_field`] into `s.v`.
-fn fill_velocity_field(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) {
+/// The cache for the slot's reachable set, and the field at its reachable cells into
+/// `s.reachable_v`.
+fn fill_reachable_values(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) {
     let esc = cfg.escape_speed as f32;
     let key = Some((g.rows, g.cols, g.res_m.to_bits(), esc.to_bits()));
     if s.cached_key != key || !same_reachable_set(&geo.d_w, &s.cached_reach) {
@@ -171,12 +190,11 @@ fn fill_velocity_field(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig,
         s.update_for_reach(g, esc);
         s.cached_key = key;
     }
-    s.v.clone_from(&s.escape);
     let inv_norm = (1.0 / cfg.v_norm) as f32;
     let eps = cfg.epsilon as f32;
     let (d_w, d_m, pred) = (&geo.d_w[..], &geo.d_m[..], &geo.pred[..]);
-    let v = &mut s.v;
-    for st in &s.stencils {
+    s.reachable_v.clear();
+    s.reachable_v.extend(s.stencils.iter().flat_map(|st| {
         let i = st.i as usize;
         let at = |j: u32| d_w.get(j as usize).copied().unwrap_or(0.0);
         let gx = geo.w_g * ((at(st.row[1]) - at(st.row[0])) * st.row_scale);
@@ -189,11 +207,8 @@ fn fill_velocity_field(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig,
             [gx * inv, gy * inv]
         };
         let scale = d_m.get(i).copied().unwrap_or(0.0) * inv_norm;
-        if let Some(out) = v.get_mut(2 * i..2 * i + 2) {
-            out[0] = scale * u[0];
-            out[1] = scale * u[1];
-        }
-    }
+        [scale * u[0], scale * u[1]]
+    }));
 }
 
 /// Unit step from a cell toward its predecessor, as (v_fwd, v_lft); zero at the goal.
@@ -208,13 +223,14 @@ fn predecessor_direction(pred: u8) -> [f32; 2] {
 
 /// The stored `fields` row of a slot.
 pub fn field_row(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) -> FieldRow {
-    fill_velocity_field(geo, g, cfg, s);
+    fill_reachable_values(geo, g, cfg, s);
     let field = match cfg.dtype {
-        StoredDtype::F32 => FieldValues::F32(s.v.clone()),
+        StoredDtype::F32 => FieldValues::F32(scatter(s.escape.clone(), &s.stencils, &s.reachable_v)),
         StoredDtype::F16 => {
-            let mut h = vec![f16::ZERO; s.v.len()];
-            h.convert_from_f32_slice(&s.v);
-            FieldValues::F16(h)
+            s.reachable_v_f16.clear();
+            s.reachable_v_f16.resize(s.reachable_v.len(), f16::ZERO);
+            s.reachable_v_f16.convert_from_f32_slice(&s.reachable_v);
+            FieldValues::F16(scatter(s.escape_f16.clone(), &s.stencils, &s.reachable_v_f16))
         }
     };
     FieldRow { episode_id: geo.episode_id.clone(), frame_idx: geo.frame_idx, slot: geo.slot, candidate: geo.candidate, field }
