@@ -270,8 +270,8 @@ const THRESHOLD_BLOCK_BYTES: usize = 31 << 20;
 /// the documented dynamic threshold (mallopt(3): freeing an mmapped block larger than the
 /// threshold raises it to the block's size): a shard's rows are then freed back to the heap, not
 /// to the kernel, and the next shard reuses them instead of faulting fresh zeroed pages in
-/// (a third fewer page faults, 4-7 % faster builds; peak memory unchanged). No effect with other
-/// allocators.
+/// (a quarter of the page faults, a few per cent faster builds; each arena may keep up to ~62 MiB
+/// of freed memory, see ARCHITECTURE.md). No effect with other allocators.
 fn keep_freed_memory() {
     drop(std::hint::black_box(vec![0u8; THRESHOLD_BLOCK_BYTES]));
 }

@@ -50,8 +50,9 @@ impl Default for FieldConfig {
 
 impl FieldConfig {
     pub fn validate(&self) -> Result<(), String> {
-        if !(self.v_norm > 0.0 && self.escape_speed >= 0.0 && self.epsilon > 0.0) {
-            return Err("field: v_norm and epsilon must be > 0, escape_speed >= 0".into());
+        let finite = [self.v_norm, self.escape_speed, self.epsilon].iter().all(|v| v.is_finite());
+        if !(finite && self.v_norm > 0.0 && self.escape_speed >= 0.0 && self.epsilon > 0.0) {
+            return Err("field: v_norm and epsilon must be finite and > 0, escape_speed finite and >= 0".into());
         }
         Ok(())
     }
@@ -101,7 +102,7 @@ impl FieldScratch {
     /// Escape vectors and stencils for `self.reach`.
     fn update_for_reach(&mut self, g: &RasterGeometry, escape_speed: f32) {
         let n = g.cells();
-        if self.cell_row_col.len() != n {
+        if self.cell_row_col.len() != n || self.cell_row_col.last() != Some(&[(g.rows - 1) as u16, (g.cols - 1) as u16]) {
             self.cell_row_col.clear();
             self.cell_row_col.extend((0..g.rows).flat_map(|r| (0..g.cols).map(move |c| [r as u16, c as u16])));
         }
@@ -121,8 +122,9 @@ impl FieldScratch {
     }
 
     /// `s_esc (site - cell) / |site - cell|` for every unreachable cell with a nearest site, zero
-    /// elsewhere. The EDT's distance is that norm (it rounds like `sqrt` of the exact squared
-    /// distance), so its reciprocals come first, in a loop of their own that vectorises.
+    /// elsewhere. The EDT's distance is that norm (the correctly rounded square root of the exact
+    /// squared distance, also where that exceeds 2^24 and an f32 sum of squares would not be
+    /// exact), so its reciprocals come first, in a loop of their own that vectorises.
     fn fill_escape(&mut self, escape_speed: f32) {
         let n = self.reach.len();
         for d in &mut self.dist {
@@ -234,4 +236,23 @@ pub fn field_row(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &m
         }
     };
     FieldRow { episode_id: geo.episode_id.clone(), frame_idx: geo.frame_idx, slot: geo.slot, candidate: geo.candidate, field }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Regression: an infinite escape speed (TOML `inf`) passed validation and gave NaN fields.
+    #[test]
+    fn non_finite_parameters_are_rejected() {
+        assert!(FieldConfig::default().validate().is_ok());
+        for bad in [
+            FieldConfig { escape_speed: f64::INFINITY, ..FieldConfig::default() },
+            FieldConfig { v_norm: f64::INFINITY, ..FieldConfig::default() },
+            FieldConfig { epsilon: f64::NAN, ..FieldConfig::default() },
+            FieldConfig { escape_speed: -1.0, ..FieldConfig::default() },
+        ] {
+            assert!(bad.validate().is_err(), "{bad:?}");
+        }
+    }
 }
