@@ -19,14 +19,15 @@ use crate::SchemaError;
 /// A value stored in raster blobs: little-endian, fixed width.
 pub trait RasterValue: Copy {
     const BYTES: usize;
-    fn put(self, out: &mut Vec<u8>);
+    /// Writes the little-endian bytes into `out`, which is `BYTES` long.
+    fn put(self, out: &mut [u8]);
     fn get(b: &[u8]) -> Self;
 }
 
 impl RasterValue for u8 {
     const BYTES: usize = 1;
-    fn put(self, out: &mut Vec<u8>) {
-        out.push(self);
+    fn put(self, out: &mut [u8]) {
+        out[0] = self;
     }
     fn get(b: &[u8]) -> Self {
         b[0]
@@ -35,8 +36,8 @@ impl RasterValue for u8 {
 
 impl RasterValue for f32 {
     const BYTES: usize = 4;
-    fn put(self, out: &mut Vec<u8>) {
-        out.extend_from_slice(&self.to_le_bytes());
+    fn put(self, out: &mut [u8]) {
+        out.copy_from_slice(&self.to_le_bytes());
     }
     fn get(b: &[u8]) -> Self {
         f32::from_le_bytes([b[0], b[1], b[2], b[3]])
@@ -45,8 +46,8 @@ impl RasterValue for f32 {
 
 impl RasterValue for f16 {
     const BYTES: usize = 2;
-    fn put(self, out: &mut Vec<u8>) {
-        out.extend_from_slice(&self.to_le_bytes());
+    fn put(self, out: &mut [u8]) {
+        out.copy_from_slice(&self.to_le_bytes());
     }
     fn get(b: &[u8]) -> Self {
         f16::from_le_bytes([b[0], b[1]])
@@ -128,9 +129,12 @@ impl Cols {
             if row.len() != n {
                 return Err(SchemaError::Shape { column: name.to_string(), expected: n, got: row.len() });
             }
-            bytes.reserve(n * T::BYTES);
-            for &x in row {
-                x.put(&mut bytes);
+            // Sized first and filled in fixed-width chunks: no length update per value, so the
+            // copy vectorises.
+            let start = bytes.len();
+            bytes.resize(start + n * T::BYTES, 0);
+            for (out, &x) in bytes[start..].chunks_exact_mut(T::BYTES).zip(row) {
+                x.put(out);
             }
             rows += 1;
         }
