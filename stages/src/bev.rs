@@ -277,9 +277,8 @@ pub fn column_free_ranges(depth_mm: &[u16], ctx: &BevContext) -> Vec<f64> {
     let mut col_min = vec![u16::MAX; w];
     for row in depth_mm[top * w..bottom * w].chunks_exact(w) {
         for (m, &d) in col_min.iter_mut().zip(row) {
-            if d >= min_valid_mm && d < *m {
-                *m = d;
-            }
+            // A select and a minimum, not a branch per sample: it vectorises.
+            *m = (*m).min(if d >= min_valid_mm { d } else { u16::MAX });
         }
     }
     let z_max = ctx.geometry.x_max_m;
