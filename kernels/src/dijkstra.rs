@@ -4,7 +4,8 @@
 //! passable cells), the cell size `res_m` in metres and a passable `goal` cell. Outputs: `dist[i]`
 //! (metres, `f32::INFINITY` when unreachable or impassable), `pred[i]` (code into [`STEPS`] of the
 //! next cell toward the goal, [`PRED_NONE`] at the goal and at unreachable cells) and `settled`
-//! (reachable cells in settle order, goal first).
+//! (reachable cells in settle order, goal first); [`GridDijkstra::run_from_into`] adds the length
+//! in metres of each cell's predecessor chain (as [`tree_path_lengths`] times `res_m`).
 //!
 //! Invariants:
 //! - The graph: every in-grid passable neighbour among the 8 is an edge (no corner-cutting rule),
