@@ -63,8 +63,8 @@ impl FieldConfig {
 /// escape vectors and the stencil of each reachable cell.
 #[derive(Default)]
 pub struct FieldScratch {
+    /// The reachable set the cache is for.
     reach: Vec<bool>,
-    cached_reach: Vec<bool>,
     /// `s_esc` times the unit vectors (v_fwd, v_lft) toward the nearest reachable cell; zero on
     /// reachable cells: the field of a slot before its reachable cells are written.
     escape: Vec<f32>,
@@ -118,7 +118,6 @@ impl FieldScratch {
         for (i, _) in self.reach.iter().enumerate().filter(|(_, &r)| r) {
             self.stencils.push(self.stencil(g, i / g.cols, i % g.cols, inv_res));
         }
-        self.cached_reach.clone_from(&self.reach);
     }
 
     /// `s_esc (site - cell) / |site - cell|` for every unreachable cell with a nearest site, zero
@@ -186,7 +185,7 @@ fn same_reachable_set(d_w: &[f32], reach: &[bool]) -> bool {
 fn fill_reachable_values(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) {
     let esc = cfg.escape_speed as f32;
     let key = Some((g.rows, g.cols, g.res_m.to_bits(), esc.to_bits()));
-    if s.cached_key != key || !same_reachable_set(&geo.d_w, &s.cached_reach) {
+    if s.cached_key != key || !same_reachable_set(&geo.d_w, &s.reach) {
         s.reach.clear();
         s.reach.extend(geo.d_w.iter().map(|d| d.is_finite()));
         s.update_for_reach(g, esc);

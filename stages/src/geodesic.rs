@@ -239,9 +239,6 @@ pub fn anchor_goal(cand: &SlotRow, g: &RasterGeometry, reach: &[bool]) -> usize 
 fn alternative_goal(cand: &SlotRow, g: &RasterGeometry, reach: &[bool], radius_m: f64) -> Result<usize, String> {
     let goal = cand.goal_ego.map(f64::from);
     let limit_m = radius_m + 1e-9;
-    if let Some((i, _)) = nearest_reachable_within(goal, g, reach, limit_m) {
-        return Ok(i);
-    }
     match nearest_reachable(goal, g, reach) {
         Some((i, d)) if d <= limit_m => Ok(i),
         Some((_, d)) => {
