@@ -90,8 +90,12 @@ impl BuildReport {
 type ShardDone = Vec<(Arc<StageShardEntry>, Decision)>;
 
 /// The per-stage config hashes of a config.
+/// Each stage's config hash covers its own section and the write options, which change the
+/// bytes of every file it writes (so a changed `[output]` rewrites them, as a clean build would).
 pub fn config_hashes(config: &ResolvedConfig) -> BTreeMap<&'static str, Digest> {
-    STAGES.iter().map(|s| (s.name, config_hash(s.name, &(s.config)(config.get())))).collect()
+    let c = config.get();
+    let output = serde_json::to_value(&c.output).unwrap_or(serde_json::Value::Null);
+    STAGES.iter().map(|s| (s.name, config_hash(s.name, &serde_json::json!({"stage": (s.config)(c), "output": output})))).collect()
 }
 
 /// Prepares a run: the bundle index, the shard plan and the context.

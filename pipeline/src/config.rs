@@ -30,7 +30,8 @@ impl Default for PipelineConfig {
     }
 }
 
-/// Physical write options: they change file bytes, never the data, and are not in any key.
+/// Physical write options: they change file bytes, never the data; part of every stage's key
+/// (see `build::config_hashes`), so that a rebuild writes the bytes a clean build would.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OutputConfig {

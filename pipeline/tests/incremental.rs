@@ -56,6 +56,23 @@ fn a_field_only_change_recomputes_only_fields_and_equals_a_clean_build() {
     let _ = std::fs::remove_dir_all(&f.dir);
 }
 
+/// Regression: the `[output]` settings were in no key, so changing the zstd level reused every
+/// file written at the old level, and the dataset differed from a clean build with the new one.
+#[test]
+fn an_output_change_rewrites_every_file_and_equals_a_clean_build() {
+    let f = fixture("inc-output");
+    let out = f.dir.join("out");
+    run_build(&f.bundle, &out, &config(BASE), 2);
+    let changed = format!("{BASE}[output]\nzstd_level = 3\n");
+    let report = run_build(&f.bundle, &out, &config(&changed), 2);
+    let all: Vec<(&str, u32)> = STAGES.iter().map(|s| (s.name, f.shards)).collect();
+    assert_eq!(recomputed(&report), expect(&all));
+    let clean = f.dir.join("clean");
+    run_build(&f.bundle, &clean, &config(&changed), 1);
+    assert_same_dataset(&out, &clean);
+    let _ = std::fs::remove_dir_all(&f.dir);
+}
+
 #[test]
 fn an_expansion_change_recomputes_expand_and_its_descendants_only() {
     let f = fixture("inc-expand");
