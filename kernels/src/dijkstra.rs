@@ -406,8 +406,10 @@ fn pack(cell: usize, pred: u32) -> Packed {
 }
 
 /// The bucket ring: `count` stacks of equal capacity `1 << cap_shift` in one array (a push is a
-/// store and a length update), grown before a flush could overflow one. Grown, never shrunk
-/// (while the bucket count stays).
+/// store and a length update), grown before a flush could overflow one, up to `limit` entries in
+/// all: a run that needs more (many buckets, each sized for the whole queue, which the cost
+/// ratios near [`MAX_BUCKETS`] can ask for) goes to the heap instead of allocating gigabytes.
+/// Grown, never shrunk below the limit (while the bucket count stays).
 #[derive(Debug, Default, Clone)]
 struct Ring {
     data: Vec<Packed>,
@@ -415,10 +417,17 @@ struct Ring {
     cap_shift: u32,
 }
 
+/// Smallest bucket capacity (as a shift).
+const MIN_CAP_SHIFT: u32 = 4;
+
 impl Ring {
-    /// Empty ring of `count` (a power of two) buckets.
-    fn reset(&mut self, count: usize) {
-        self.cap_shift = self.cap_shift.max(4);
+    /// Empty ring of `count` (a power of two) buckets, within `limit` entries if the smallest
+    /// capacity allows.
+    fn reset(&mut self, count: usize, limit: usize) {
+        self.cap_shift = self.cap_shift.max(MIN_CAP_SHIFT);
+        while self.cap_shift > MIN_CAP_SHIFT && count << self.cap_shift > limit {
+            self.cap_shift -= 1;
+        }
         self.lens.clear();
         self.lens.resize(count, 0);
         let len = count << self.cap_shift;
@@ -428,24 +437,27 @@ impl Ring {
         }
     }
 
-    /// Make every bucket hold at least `entries` entries (doubling the capacity as needed).
+    /// Make every bucket hold at least `entries` entries (doubling the capacity as needed); false
+    /// if that would take more than `limit` entries in all (the ring is then unchanged).
     #[inline(always)]
-    fn fit(&mut self, entries: usize) {
-        if entries >> self.cap_shift != 0 {
-            self.grow(entries);
-        }
+    fn fit(&mut self, entries: usize, limit: usize) -> bool {
+        entries >> self.cap_shift == 0 || self.grow(entries, limit)
     }
 
     #[cold]
-    fn grow(&mut self, entries: usize) {
+    fn grow(&mut self, entries: usize, limit: usize) -> bool {
         let old = self.cap_shift;
         let shift = (entries + 1).next_power_of_two().trailing_zeros();
+        if self.lens.len() << shift > limit {
+            return false;
+        }
         let mut data = vec![0; self.lens.len() << shift];
         for (slot, &len) in self.lens.iter().enumerate() {
             data[slot << shift..(slot << shift) + len].copy_from_slice(&self.data[slot << old..(slot << old) + len]);
         }
         self.data = data;
         self.cap_shift = shift;
+        true
     }
 }
 
@@ -787,8 +799,10 @@ impl GridDijkstra {
         if self.grid.cells.len() > CELL_MASK as usize {
             return None;
         }
+        // The ring may hold a few times the grid (a megabyte-scale bound for the product's grids).
+        let ring_limit = (8 * self.grid.cells.len()).max(1 << 16);
         let ring = &mut self.ring;
-        ring.reset(bucket_count);
+        ring.reset(bucket_count, ring_limit);
         let pending = &mut *self.pending;
         let inv_width = plan.inv_width;
         let g = &mut self.grid;
@@ -813,7 +827,9 @@ impl GridDijkstra {
                 let (rest, offered) = run.settle_bucket(&ring.data[base..base + remaining], pending);
                 remaining = rest;
                 // No bucket can overflow: it holds at most the queued entries plus these.
-                ring.fit(queued + offered);
+                if !ring.fit(queued + offered, ring_limit) {
+                    return None;
+                }
                 let (shift, data, lens) = (ring.cap_shift, &mut ring.data[..], &mut ring.lens[..]);
                 let (Some(data_mask), Some(lens_mask)) = (data.len().checked_sub(1), lens.len().checked_sub(1)) else { return None };
                 for p in &pending[..offered] {
@@ -1214,6 +1230,24 @@ mod tests {
         restarted.key_limit_override = None;
         check_case(&mut restarted, &case);
         assert_eq!(restarted.heap_runs, 1, "without the override the bucket path completes");
+    }
+
+    /// Regression: with a cost ratio near the bucket limit (65536 buckets) every bucket was sized
+    /// for the whole queue, about a gigabyte; the ring now stays within its bound (the run goes
+    /// to the heap when it would not), with the same distances.
+    #[test]
+    fn many_buckets_keep_the_ring_bounded() {
+        let mut rng = SplitMix64::new(0xD8);
+        let mut dijkstra = GridDijkstra::new();
+        for _ in 0..2 {
+            let mut case = random_case(&mut rng, 101, 201, 0.9);
+            case.cost.iter_mut().for_each(|c| *c = if rng.chance(0.5) { 40_000.0 } else { 1.0 });
+            check_case(&mut dijkstra, &case);
+            let buckets = dijkstra.ring.lens.len();
+            let bound = (8 * dijkstra.grid.cells.len()).max(1 << 16).max(buckets << MIN_CAP_SHIFT);
+            assert!(dijkstra.ring.lens.len() > 30_000, "the case must need many buckets");
+            assert!(dijkstra.ring.data.len() <= bound, "ring of {} entries", dijkstra.ring.data.len());
+        }
     }
 
     #[test]
