@@ -152,8 +152,8 @@ enum Kernel {
     EdtObsNearest,
     /// `GridDijkstra::run` per goal (validation and padded copy of the grid every time).
     DijkstraRun,
-    /// The product's pattern: `GridDijkstra::prepare` once per frame, `run_from` per goal (the
-    /// per-run figures include a quarter of the prepare).
+    /// The product's pattern: `GridDijkstra::prepare` once per frame, `run_from_into` (with the
+    /// path lengths) per goal (the per-run figures include a quarter of the prepare).
     DijkstraFrame,
     TreePathLengths,
     ReachableFrom,
@@ -179,6 +179,7 @@ struct Scratch {
     dist: Vec<f32>,
     nearest: Vec<u32>,
     pred: Vec<u8>,
+    path_m: Vec<f32>,
     settled: Vec<u32>,
     flags: Vec<bool>,
 }
@@ -191,6 +192,7 @@ impl Scratch {
             dist: vec![0.0; cells],
             nearest: vec![0; cells],
             pred: vec![0; cells],
+            path_m: vec![0.0; cells],
             settled: Vec::new(),
             flags: vec![false; cells],
         }
@@ -229,7 +231,7 @@ fn batch(kernel: Kernel, size: &Size, s: &mut Scratch) -> Work {
             Kernel::DijkstraFrame => {
                 black_box(&s.dijkstra.prepare(&f.eff, &f.cost, rows, cols, size.res_m));
                 for &goal in &f.goals {
-                    black_box(&s.dijkstra.run_from(goal, &mut s.dist, &mut s.pred, &mut s.settled));
+                    black_box(&s.dijkstra.run_from_into(goal, &mut s.dist, &mut s.pred, &mut s.path_m, &mut s.settled));
                     work.calls += 1;
                     work.settled += s.settled.len();
                 }

@@ -28,10 +28,11 @@
 //! strictly below the smallest edge weight (see [`GridDijkstra`]'s `run_buckets` for why that is
 //! exact), with LIFO buckets and lazy deletion of stale entries; the 8 relaxations of a settled
 //! cell are branch-free (their outcomes are close calls between nearly equal paths), and its
-//! improvements are queued once the bucket is done, in the same order; a cell's predecessor
-//! travels with its queue entry. Only the settled cells are written out and reset. Cost ratios
-//! that would need too many buckets, or distances beyond the proven-exact key range, fall back
-//! to a binary heap over the same relaxation, which yields the same distances.
+//! improvements are queued once the bucket is done (or the buffer of improvements is nearly
+//! full), in the same order; a cell's predecessor travels with its queue entry. Only the settled
+//! cells are written out and reset. Cost ratios that would need too many buckets, a bucket ring
+//! beyond its memory bound, or distances beyond the proven-exact key range fall back to a binary
+//! heap over the same relaxation, which yields the same distances.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -72,7 +73,8 @@ pub fn edge_weight(res_m: f32, diagonal: bool, cost_a: f32, cost_b: f32) -> f32 
     weight_from_step_m(step_length_m(res_m, diagonal), cost_a, cost_b)
 }
 
-/// Why [`GridDijkstra::run`] refused its inputs. On error the outputs are left unchanged.
+/// Why [`GridDijkstra::prepare`], [`GridDijkstra::run`], [`GridDijkstra::run_from`] or
+/// [`GridDijkstra::run_from_into`] refused their inputs. On error the outputs are left unchanged.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum DijkstraError {
     /// A slice length differs from `rows * cols`.
@@ -485,8 +487,9 @@ struct Pending {
 /// by 10 % over minutes, so compare figures from one session); `examples/kernel_bench.rs`
 /// (minimum over rounds that each cycle through 8 sector maps of the product's shape, ~25 %
 /// passable, the geodesic stage's cost map, 4 random goals each) and callgrind instructions.
-/// Per settled cell, per-run setup included, `prepare` once per 4 goals (the product's pattern) /
-/// [`GridDijkstra::run`] every time:
+/// Per settled cell, per-run setup included, `prepare` once per 4 goals with `run_from` (the
+/// product's pattern when measured; `kernel_bench` now times `run_from_into`, which adds the path
+/// lengths and fresh-vector sizing) / [`GridDijkstra::run`] every time:
 /// - 51x101 (~1210 settled cells per run): 17.9 / 19.3 ns, 267 / 298 instructions (the previous
 ///   kernel, same session: 33.9 ns, 276 instructions);
 /// - 101x201 (~4670 settled cells): 18.2 / 19.9 ns, 264 / 295 instructions (before: 34.4 ns,

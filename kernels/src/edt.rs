@@ -370,7 +370,8 @@ struct RowPass {
 /// - 101x201: 48 / 50 / 66 / 71 us, 0.65M / 0.73M / 0.94M / 1.03M instructions (before: 104 / 114
 ///   / 117 / 126 us, 1.76M / 2.05M / 2.05M / 2.33M).
 ///
-/// The 12 us (51x101) and 45 us (101x201) targets hold for D_free only: the D_obs rows hold about
+/// The 12 us (51x101) target holds for D_free only, and the 45 us (101x201) one for none (D_free
+/// misses it by ~7 %): the D_obs rows hold about
 /// twice the envelope candidates (most columns have sites, few are run interiors), and the
 /// envelope build plus the block writer cost ~40 instructions per candidate and ~25 per kept
 /// parabola, with one mispredicted branch per pop; the remaining third is the vectorised passes.

@@ -186,7 +186,8 @@ mod tests {
         for &(rows, cols) in &SIZES {
             for density in [0.0, 0.02, 0.1, 0.5, 1.0] {
                 let mask: Vec<bool> = (0..rows * cols).map(|_| rng.chance(density)).collect();
-                let mut out = vec![false; rows * cols];
+                // Stale `true`s: every cell must be written, not only the dilated ones.
+                let mut out = vec![true; rows * cols];
                 dilate8(&mask, rows, cols, &mut out);
                 assert_eq!(out, reference_dilation(&mask, rows, cols), "{rows}x{cols}");
             }

@@ -35,11 +35,11 @@ pub trait EncodeRows: Send + Sync {
 
 impl<T: Table + Send + Sync> EncodeRows for Vec<T> {
     fn num_rows(&self) -> usize {
-        self.as_slice().len()
+        self.len()
     }
 
     fn to_batch(&self, range: Range<usize>, ctx: &TableContext) -> Result<RecordBatch, SchemaError> {
-        T::to_batch(self.get(range).unwrap_or_default(), ctx)
+        T::to_batch(&self[range], ctx)
     }
 }
 

@@ -67,7 +67,7 @@ struct HashingWriter<W> {
 impl<W: Write> Write for HashingWriter<W> {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
         let n = self.inner.write(buf)?;
-        let done = buf.get(..n).unwrap_or(buf);
+        let done = &buf[..n];
         self.hasher.update(done);
         self.bytes += done.len() as u64;
         Ok(n)
@@ -181,7 +181,7 @@ pub fn hash_path(path: &Path) -> std::io::Result<Digest> {
     let mut hasher = blake3::Hasher::new();
     let mut f = std::fs::File::open(path)?;
     std::io::copy(&mut f, &mut hasher)?;
-    Ok(Digest(*hasher.finalize().as_bytes()))
+    Ok(Digest::of_hasher(&hasher))
 }
 
 /// The output directory: `manifest.json`, `data/<table>/part-NNNNN.parquet`, `reports/`, and the
