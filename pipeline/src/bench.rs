@@ -5,12 +5,6 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use cofls_schemas::{BevRow, GeodesicRow};
-use cofls_stages::bev::{bev_frame, BevScratch};
-use cofls_stages::field::{field_row, FieldScratch};
-use cofls_stages::geodesic::{geodesic_frame, GeodesicScratch};
-use cofls_stages::targets::target_row;
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::build::prepare;
@@ -18,7 +12,7 @@ use crate::config::{Config, ResolvedConfig};
 use crate::error::PipelineError;
 use crate::registry::stage_def;
 use crate::store::OutputLayout;
-use crate::work::{rows, RunContext, ShardWork};
+use crate::work::{rows, ShardWork};
 
 pub struct BenchOptions {
     /// Where the bundle and the bench builds live (reused between runs).
@@ -179,15 +173,12 @@ fn kernel_run(bundle: &Path, work: &Path, res_m: f64, threads: usize, rounds: us
             (expand.run)(&mut w)?;
             Ok(())
         })?;
-        let mut best: Option<StageTimes> = None;
-        let mut counts = ShardCounts::default();
-        for _ in 0..rounds.max(1) {
-            let (t, c) = pool.install(|| time_stages(&run, &w));
-            best = Some(best.map_or(t.clone(), |b| b.min(&t)));
-            counts = c;
+        let mut best = pool.install(|| time_stages(&mut w))?;
+        for _ in 1..rounds {
+            best = best.min(&pool.install(|| time_stages(&mut w))?);
         }
-        times.add(&best.unwrap_or_default());
-        totals.add(&counts);
+        times.add(&best);
+        totals.add(&shard_counts(&w));
     }
     let per_s = totals.slots as f64 / times.total_s().max(1e-9);
     Ok(KernelRun {
@@ -236,50 +227,23 @@ impl StageTimes {
 }
 
 /// One timed pass of stages 3-6 over a shard whose ingest and expansion are done (in the
-/// current rayon pool).
-fn time_stages(run: &RunContext, w: &ShardWork<'_>) -> (StageTimes, ShardCounts) {
-    let cfg = run.config.get();
-    let g = &run.tables.geometry;
-    let mut times = StageTimes::default();
-    let (fr, obs, slots) = (rows(&w.data.frames), rows(&w.data.obs), rows(&w.data.slots));
-    let bevs: Vec<BevRow> = timed(&mut times.bev_s, || {
-        fr.par_iter()
-            .zip(obs)
-            .map_init(BevScratch::default, |s, (f, o)| {
-                let scene = run.scenes.get(&run.index.layout, &f.scene).ok()?;
-                bev_frame(f, &o.depth_mm, &scene.nav, &run.bev, s).ok()
-            })
-            .flatten()
-            .collect()
-    });
-    let groups = slot_groups(slots);
-    let geo: Vec<GeodesicRow> = timed(&mut times.geodesic_s, || {
-        bevs.par_iter()
-            .map_init(GeodesicScratch::default, |s, b| {
-                let cands = groups.get(&(b.episode_id.as_str(), b.frame_idx)).map_or(&[][..], |r| &slots[r.clone()]);
-                geodesic_frame(b, cands, "", cfg.expand.k_slots, g, &cfg.geodesic, s).rows
-            })
-            .flatten()
-            .collect()
-    });
-    let n_fields =
-        timed(&mut times.field_s, || geo.par_iter().map_init(FieldScratch::default, |s, x| field_row(x, g, &cfg.field, s)).count());
-    let n_targets = timed(&mut times.targets_s, || geo.par_iter().map(|x| target_row(x, "", 1, g, &cfg.targets)).count());
-    debug_assert_eq!(n_fields, n_targets);
-    let eff_fraction_sum = bevs.iter().map(|b| f64::from(b.n_eff) / g.cells() as f64).sum::<f64>();
-    (times, ShardCounts { frames: bevs.len(), slots: geo.len(), eff_fraction_sum })
+/// current rayon pool): the registry's own adapters, each stage's output dropped untimed.
+fn time_stages(w: &mut ShardWork<'_>) -> Result<StageTimes, PipelineError> {
+    let mut seconds = [0.0; 4];
+    for (name, s) in ["bev", "geodesic", "field", "targets"].into_iter().zip(&mut seconds) {
+        let def = stage_def(name).ok_or_else(|| PipelineError::Build(format!("registry lacks {name}")))?;
+        let output = timed(s, || (def.run)(w))?;
+        drop(output);
+    }
+    let [bev_s, geodesic_s, field_s, targets_s] = seconds;
+    Ok(StageTimes { bev_s, geodesic_s, field_s, targets_s })
 }
 
-fn slot_groups(slots: &[cofls_schemas::SlotRow]) -> std::collections::HashMap<(&str, u32), std::ops::Range<usize>> {
-    let mut out = std::collections::HashMap::new();
-    let mut start = 0;
-    for i in 1..=slots.len() {
-        if i == slots.len() || (slots[i].episode_id != slots[start].episode_id || slots[i].frame_idx != slots[start].frame_idx) {
-            out.insert((slots[start].episode_id.as_str(), slots[start].frame_idx), start..i);
-            start = i;
-        }
-    }
-    out
+/// Frames, retained slots and effective-free fractions of a shard after [`time_stages`].
+fn shard_counts(w: &ShardWork<'_>) -> ShardCounts {
+    let (bevs, geo) = (rows(&w.data.bev), rows(&w.data.geodesic));
+    let cells = w.run.tables.geometry.cells() as f64;
+    ShardCounts { frames: bevs.len(), slots: geo.len(), eff_fraction_sum: bevs.iter().map(|b| f64::from(b.n_eff) / cells).sum() }
 }
 
 /// A whole `cofls build` in a child process, into a fresh output directory.
@@ -325,4 +289,24 @@ pub fn peak_rss_bytes() -> Option<u64> {
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb * 1024)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn times(s: [f64; 4]) -> StageTimes {
+        StageTimes { bev_s: s[0], geodesic_s: s[1], field_s: s[2], targets_s: s[3] }
+    }
+
+    /// `--rounds` keeps each stage's fastest pass, stage by stage; shards add up.
+    #[test]
+    fn rounds_keep_each_stage_minimum_and_shards_add() {
+        let best = times([3.0, 1.0, 2.0, 5.0]).min(&times([2.0, 4.0, 2.5, 1.0]));
+        assert_eq!([best.bev_s, best.geodesic_s, best.field_s, best.targets_s], [2.0, 1.0, 2.0, 1.0]);
+        let mut total = times([1.0, 1.0, 1.0, 1.0]);
+        total.add(&best);
+        assert_eq!([total.bev_s, total.geodesic_s, total.field_s, total.targets_s], [3.0, 2.0, 3.0, 2.0]);
+        assert_eq!(total.total_s(), 10.0);
+    }
 }
