@@ -5,7 +5,9 @@
 //! (metres, `f32::INFINITY` when unreachable or impassable), `pred[i]` (code into [`STEPS`] of the
 //! next cell toward the goal, [`PRED_NONE`] at the goal and at unreachable cells) and `settled`
 //! (reachable cells in settle order, goal first); [`GridDijkstra::run_from_into`] adds the length
-//! in metres of each cell's predecessor chain (as [`tree_path_lengths`] times `res_m`).
+//! in metres of each cell's predecessor chain (as [`tree_path_lengths`] times `res_m`), and
+//! [`GridDijkstra::run_from_onto`] writes the same outputs indexed by a set of cells instead of
+//! the grid.
 //!
 //! Invariants:
 //! - The graph: every in-grid passable neighbour among the 8 is an edge (no corner-cutting rule),
@@ -104,6 +106,10 @@ pub enum DijkstraError {
     },
     /// [`GridDijkstra::run_from`] without a successful [`GridDijkstra::prepare`].
     NotPrepared,
+    /// [`GridDijkstra::run_from_onto`]: the goal reaches this many cells off the output set.
+    OffTheSet {
+        cells: usize,
+    },
 }
 
 impl std::fmt::Display for DijkstraError {
@@ -126,6 +132,7 @@ impl std::fmt::Display for DijkstraError {
                 write!(f, "passable cell {index} has cost {cost}, not finite and >= 1")
             }
             Self::NotPrepared => write!(f, "no grid prepared"),
+            Self::OffTheSet { cells } => write!(f, "the goal reaches {cells} cells off the output set"),
         }
     }
 }
@@ -508,6 +515,8 @@ pub struct GridDijkstra {
     /// Improvements found while settling the current bucket (see `run_buckets`).
     pending: Box<[Pending; PENDING_CAP]>,
     heap: BinaryHeap<Reverse<(u32, u32, u8)>>,
+    /// Settled cells of a heap-path run: (padded cell, predecessor field), in settle order.
+    heap_order: Vec<(u32, u8)>,
     /// Settled cells of the current run (as their settling entries).
     visited: Vec<Packed>,
     /// Tree path lengths in cells of the current run, by padded index (read only at settled
@@ -532,6 +541,7 @@ impl Default for GridDijkstra {
             ring: Ring::default(),
             pending: Box::new([Pending::default(); PENDING_CAP]),
             heap: BinaryHeap::new(),
+            heap_order: Vec::new(),
             visited: Vec::new(),
             tree_cells: Vec::new(),
             #[cfg(test)]
@@ -613,7 +623,7 @@ impl GridDijkstra {
         let goal_p = self.check_goal(goal)?;
         dist.fill(f32::INFINITY);
         pred.fill(PRED_NONE);
-        self.solve(goal_p, dist, pred, None, settled);
+        self.solve(goal_p, |cell| cell, dist, pred, None, settled);
         Ok(())
     }
 
@@ -633,14 +643,40 @@ impl GridDijkstra {
     ) -> Result<(), DijkstraError> {
         let goal_p = self.check_goal(goal)?;
         let cells = self.grid.rows * self.grid.cols;
-        for (out, fill) in [(&mut *dist, f32::INFINITY), (&mut *path_m, f32::INFINITY)] {
-            out.clear();
-            out.resize(cells, fill);
-        }
-        pred.clear();
-        pred.resize(cells, PRED_NONE);
-        self.solve(goal_p, dist, pred, Some(path_m), settled);
+        fresh_outputs(cells, dist, pred, path_m);
+        self.solve(goal_p, |cell| cell, dist, pred, Some(path_m), settled);
         Ok(())
+    }
+
+    /// [`GridDijkstra::run_from_into`] with outputs held by a set of cells: the outputs of grid
+    /// cell `c` are at index `positions[c]` (`positions` has one entry per grid cell, `u32::MAX`
+    /// for cells off the set), and the vectors are sized to `set_len`, the set's size (entries of
+    /// set cells the goal does not reach hold +inf and [`PRED_NONE`]). Errors: those of
+    /// `run_from_into` and wrong lengths (outputs untouched), and [`DijkstraError::OffTheSet`]
+    /// when the goal reaches cells off the set (outputs then hold the set's cells).
+    #[allow(clippy::too_many_arguments)]
+    pub fn run_from_onto(
+        &mut self,
+        goal: usize,
+        positions: &[u32],
+        set_len: usize,
+        dist: &mut Vec<f32>,
+        pred: &mut Vec<u8>,
+        path_m: &mut Vec<f32>,
+        settled: &mut Vec<u32>,
+    ) -> Result<(), DijkstraError> {
+        let goal_p = self.check_goal(goal)?;
+        let cells = self.grid.rows * self.grid.cols;
+        if positions.len() != cells {
+            return Err(DijkstraError::LengthMismatch { cells });
+        }
+        fresh_outputs(set_len, dist, pred, path_m);
+        let position = |cell: usize| positions.get(cell).map_or(usize::MAX, |&p| p as usize);
+        let written = self.solve(goal_p, position, dist, pred, Some(path_m), settled);
+        match settled.len() - written {
+            0 => Ok(()),
+            off => Err(DijkstraError::OffTheSet { cells: off }),
+        }
     }
 
     /// The padded index of a valid goal of the prepared grid.
@@ -659,9 +695,18 @@ impl GridDijkstra {
         Ok(goal_p)
     }
 
-    /// The run from a checked goal into outputs of the grid's size that hold +inf and
-    /// [`PRED_NONE`] (and +inf in `path_m`, when given).
-    fn solve(&mut self, goal_p: usize, dist: &mut [f32], pred: &mut [u8], path_m: Option<&mut [f32]>, settled: &mut Vec<u32>) {
+    /// The run from a checked goal into outputs that hold +inf and [`PRED_NONE`] (and +inf in
+    /// `path_m`, when given), cell `c`'s at index `position(c)`; returns the number of settled
+    /// cells written (those whose index is in range).
+    fn solve(
+        &mut self,
+        goal_p: usize,
+        position: impl Fn(usize) -> usize,
+        dist: &mut [f32],
+        pred: &mut [u8],
+        path_m: Option<&mut [f32]>,
+        settled: &mut Vec<u32>,
+    ) -> usize {
         if self.visited.len() < self.grid.open_cells {
             self.visited.resize(self.grid.open_cells, 0);
         }
@@ -669,77 +714,21 @@ impl GridDijkstra {
             Some(plan) => self.run_buckets(goal_p, &plan),
             None => None,
         };
-        settled.clear();
-        let Some(visited) = visited else {
-            // Cost ratio too large for the bucket array, or keys out of the proven-exact range:
-            // start again on the binary heap, which gives the same distances.
-            self.grid.reset_all();
-            self.run_heap(goal_p, dist, pred, settled);
-            self.grid.reset_all();
-            if let Some(path_m) = path_m {
-                tree_path_lengths(pred, settled, self.grid.rows, self.grid.cols, path_m);
-                settled.iter().for_each(|&i| path_m[i as usize] *= self.grid.res_m);
+        let mut out = Outputs { position, dist, pred, path_m, settled };
+        let unpack = |visit: Packed| ((visit & CELL_MASK) as usize, (visit >> CELL_BITS) as usize & 15);
+        match visited {
+            Some(visited) => {
+                write_outputs(&mut self.grid, &mut self.tree_cells, self.visited[..visited].iter().map(|&v| unpack(v)), &mut out)
             }
-            return;
-        };
-        settled.resize(visited, 0);
-        match path_m {
-            Some(path_m) => self.write_outputs::<true>(visited, dist, pred, path_m, settled),
-            None => self.write_outputs::<false>(visited, dist, pred, &mut [], settled),
-        }
-    }
-
-    /// The outputs from the settled cells, in settle order (which also puts them back to +inf:
-    /// no other cell was touched); with `LENGTHS`, the tree path lengths too, from those of the
-    /// predecessors (settled earlier), kept unscaled in padded layout in `self.tree_cells`.
-    fn write_outputs<const LENGTHS: bool>(
-        &mut self,
-        visited: usize,
-        dist: &mut [f32],
-        pred: &mut [u8],
-        path_m: &mut [f32],
-        settled: &mut [u32],
-    ) {
-        let g = &mut self.grid;
-        let n = g.cells.len();
-        if LENGTHS && self.tree_cells.len() != n {
-            self.tree_cells.clear();
-            self.tree_cells.resize(n, 0.0);
-        }
-        let (g_cells, cell_of, tree) = (&mut g.cells[..], &g.cell_of_padded[..n], &mut self.tree_cells[..]);
-        let Some(mask) = n.checked_sub(1) else { return };
-        // Per packed predecessor field: the output code, and (for the lengths) the padded offset
-        // of the predecessor and the step length in cells (0 and 0 for the goal's field).
-        let codes: [u8; 16] = std::array::from_fn(|f| if f as u32 == PACKED_NONE { PRED_NONE } else { f as u8 });
-        let offsets: [usize; 16] = std::array::from_fn(|f| if f < 8 { move_offset(f, g.padded_cols) } else { 0 });
-        let steps: [f32; 16] = std::array::from_fn(|f| {
-            if f >= 8 {
-                0.0
-            } else if step_is_diagonal(f) {
-                std::f32::consts::SQRT_2
-            } else {
-                1.0
-            }
-        });
-        let res_m = g.res_m;
-        for (k, (&visit, out)) in self.visited[..visited].iter().zip(settled.iter_mut()).enumerate() {
-            let (u, field) = ((visit & CELL_MASK) as usize, (visit >> CELL_BITS) as usize & 15);
-            let i = u & mask;
-            let cell = cell_of[i] as usize;
-            if let (Some(d), Some(p)) = (dist.get_mut(cell), pred.get_mut(cell)) {
-                *d = -g_cells[i][0];
-                *p = codes[field];
-            }
-            g_cells[i][0] = f32::INFINITY;
-            *out = cell as u32;
-            if LENGTHS {
-                // The goal (settled first) is the root: length 0, whatever the scratch holds.
-                let before = if k == 0 { 0.0 } else { tree[i.wrapping_add(offsets[field]) & mask] };
-                let length = before + steps[field];
-                tree[i] = length;
-                if let Some(m) = path_m.get_mut(cell) {
-                    *m = length * res_m;
-                }
+            None => {
+                // Cost ratio too large for the bucket array, or keys out of the proven-exact
+                // range: start again on the binary heap, which gives the same distances.
+                self.grid.reset_all();
+                self.run_heap(goal_p);
+                // Every cell the heap queued was settled (it runs until the queue is empty), so
+                // writing the settled cells out leaves the grid as `reset_all` would.
+                let order = self.heap_order.iter().map(|&(u, field)| (u as usize, usize::from(field)));
+                write_outputs(&mut self.grid, &mut self.tree_cells, order, &mut out)
             }
         }
     }
@@ -870,32 +859,30 @@ impl GridDijkstra {
     }
 
     /// Textbook lazy-deletion binary-heap Dijkstra over the same padded grid, ordered by
-    /// (distance, padded cell, code): non-negative f32 bit patterns order like the values. Writes
-    /// the outputs as it settles (`dist` and `pred` filled beforehand); the caller resets the grid.
-    fn run_heap(&mut self, goal_p: usize, dist: &mut [f32], pred: &mut [u8], settled: &mut Vec<u32>) {
+    /// (distance, padded cell, code): non-negative f32 bit patterns order like the values. Leaves
+    /// the settled cells negated, as the bucket path does, and their (padded cell, predecessor
+    /// field) in settle order in `heap_order`.
+    fn run_heap(&mut self, goal_p: usize) {
         #[cfg(test)]
         {
             self.heap_runs += 1;
         }
         let heap = &mut self.heap;
         heap.clear();
+        self.heap_order.clear();
         let g = &mut self.grid;
-        let (cells, cell_of, pc) = (&mut g.cells, &g.cell_of_padded, g.padded_cols);
+        let (cells, pc) = (&mut g.cells, g.padded_cols);
         cells[goal_p][0] = 0.0;
-        heap.push(Reverse((0, goal_p as u32, PRED_NONE)));
-        while let Some(Reverse((_, u, code))) = heap.pop() {
-            let u = u as usize;
-            let [du, hu] = cells[u];
+        heap.push(Reverse((0, goal_p as u32, PACKED_NONE as u8)));
+        while let Some(Reverse((_, u, field))) = heap.pop() {
+            let [du, hu] = cells[u as usize];
             if du.is_sign_negative() {
                 continue;
             }
-            cells[u][0] = -du;
-            let cell = cell_of[u] as usize;
-            dist[cell] = du;
-            pred[cell] = code;
-            settled.push(cell as u32);
+            cells[u as usize][0] = -du;
+            self.heap_order.push((u, field));
             for (k, (&step_m, &back)) in g.step_m.iter().zip(&BACK).enumerate() {
-                let v = u.wrapping_add(move_offset(k, pc));
+                let v = (u as usize).wrapping_add(move_offset(k, pc));
                 let [dv, hv] = cells[v];
                 // The exact edge_weight formula from the doubled half costs (doubling a half cost
                 // gives the cost back), since huge costs may overflow the half-cost sum.
@@ -908,6 +895,97 @@ impl GridDijkstra {
             }
         }
     }
+}
+
+/// Outputs of a run: cell `c`'s at index `position(c)` of `dist`, `pred` and `path_m` (skipped
+/// when out of range), and the settled cells in settle order.
+struct Outputs<'a, P> {
+    position: P,
+    dist: &'a mut [f32],
+    pred: &'a mut [u8],
+    path_m: Option<&'a mut [f32]>,
+    settled: &'a mut Vec<u32>,
+}
+
+/// Clears and sizes fresh outputs of `len` entries: +inf, [`PRED_NONE`], +inf.
+fn fresh_outputs(len: usize, dist: &mut Vec<f32>, pred: &mut Vec<u8>, path_m: &mut Vec<f32>) {
+    for out in [&mut *dist, &mut *path_m] {
+        out.clear();
+        out.resize(len, f32::INFINITY);
+    }
+    pred.clear();
+    pred.resize(len, PRED_NONE);
+}
+
+/// The outputs from the settled cells, given as (padded cell, predecessor field) in settle
+/// order; also puts the settled cells back to +inf (no other cell was touched). With `path_m`,
+/// the tree path lengths too, from those of the predecessors (settled earlier), kept unscaled in
+/// padded layout in `tree`. Returns the number of settled cells whose outputs were written.
+fn write_outputs<P: Fn(usize) -> usize>(
+    g: &mut Prepared,
+    tree: &mut Vec<f32>,
+    order: impl ExactSizeIterator<Item = (usize, usize)>,
+    out: &mut Outputs<'_, P>,
+) -> usize {
+    match out.path_m.take() {
+        Some(path_m) => write_outputs_with::<true, P>(g, tree, order, out, path_m),
+        None => write_outputs_with::<false, P>(g, tree, order, out, &mut []),
+    }
+}
+
+fn write_outputs_with<const LENGTHS: bool, P: Fn(usize) -> usize>(
+    g: &mut Prepared,
+    tree: &mut Vec<f32>,
+    order: impl ExactSizeIterator<Item = (usize, usize)>,
+    out: &mut Outputs<'_, P>,
+    path_m: &mut [f32],
+) -> usize {
+    let n = g.cells.len();
+    if LENGTHS && tree.len() != n {
+        tree.clear();
+        tree.resize(n, 0.0);
+    }
+    out.settled.clear();
+    out.settled.reserve(order.len());
+    let (g_cells, cell_of, tree) = (&mut g.cells[..], &g.cell_of_padded[..n], &mut tree[..]);
+    let Some(mask) = n.checked_sub(1) else { return 0 };
+    // Per packed predecessor field: the output code, and (for the lengths) the padded offset
+    // of the predecessor and the step length in cells (0 and 0 for the goal's field).
+    let codes: [u8; 16] = std::array::from_fn(|f| if f as u32 == PACKED_NONE { PRED_NONE } else { f as u8 });
+    let offsets: [usize; 16] = std::array::from_fn(|f| if f < 8 { move_offset(f, g.padded_cols) } else { 0 });
+    let steps: [f32; 16] = std::array::from_fn(|f| {
+        if f >= 8 {
+            0.0
+        } else if step_is_diagonal(f) {
+            std::f32::consts::SQRT_2
+        } else {
+            1.0
+        }
+    });
+    let res_m = g.res_m;
+    let mut written = 0usize;
+    for (k, (u, field)) in order.enumerate() {
+        let (i, field) = (u & mask, field & 15);
+        let cell = cell_of[i] as usize;
+        let at = (out.position)(cell);
+        if let (Some(d), Some(p)) = (out.dist.get_mut(at), out.pred.get_mut(at)) {
+            *d = -g_cells[i][0];
+            *p = codes[field];
+            written += 1;
+        }
+        g_cells[i][0] = f32::INFINITY;
+        out.settled.push(cell as u32);
+        if LENGTHS {
+            // The goal (settled first) is the root: length 0, whatever the scratch holds.
+            let before = if k == 0 { 0.0 } else { tree[i.wrapping_add(offsets[field]) & mask] };
+            let length = before + steps[field];
+            tree[i] = length;
+            if let Some(m) = path_m.get_mut(at) {
+                *m = length * res_m;
+            }
+        }
+    }
+    written
 }
 
 /// D_pix: length along the predecessor tree in cells (1 per straight step, sqrt(2) per diagonal),
@@ -1332,6 +1410,52 @@ mod tests {
                 prepared.force_heap = false;
                 assert_eq!((p1, s1), (p2, s2));
             }
+        }
+    }
+
+    /// Outputs onto a set of cells are the dense outputs at the set's cells: for the goal's
+    /// component itself, for a superset (cells the goal does not reach stay +inf), and for a set
+    /// missing reached cells (an error counting them, the other cells still right); bucket and
+    /// heap paths.
+    #[test]
+    fn outputs_onto_a_set_are_the_dense_outputs_there() {
+        let mut rng = SplitMix64::new(0xDA);
+        let mut d = GridDijkstra::new();
+        for &(rows, cols, density) in &[(1, 1, 1.0), (9, 13, 0.5), (30, 40, 0.6), (51, 101, 0.3)] {
+            let case = random_case(&mut rng, rows, cols, density);
+            let n = rows * cols;
+            assert_eq!(d.prepare(&case.passable, &case.cost, rows, cols, case.res_m), Ok(()));
+            let (mut dist, mut pred, mut path, mut settled) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            assert_eq!(d.run_from_into(case.goal, &mut dist, &mut pred, &mut path, &mut settled), Ok(()));
+            let reached: Vec<bool> = dist.iter().map(|x| x.is_finite()).collect();
+            let dropped = reached.iter().position(|&r| r && rng.chance(0.5));
+            let sets: Vec<(Vec<bool>, usize)> = vec![
+                (reached.clone(), 0),
+                (case.passable.iter().zip(&reached).map(|(&p, &r)| r || (p && rng.chance(0.5))).collect(), 0),
+                (reached.iter().enumerate().map(|(i, &r)| r && Some(i) != dropped).collect(), usize::from(dropped.is_some())),
+            ];
+            for (in_set, off) in sets {
+                let cells: Vec<usize> = (0..n).filter(|&i| in_set[i]).collect();
+                let mut positions = vec![u32::MAX; n];
+                cells.iter().enumerate().for_each(|(p, &c)| positions[c] = p as u32);
+                for heap in [false, true] {
+                    d.force_heap = heap;
+                    let (mut ds, mut ps, mut ms, mut ss) = (vec![3.0], vec![1u8; 900], Vec::new(), vec![7]);
+                    let r = d.run_from_onto(case.goal, &positions, cells.len(), &mut ds, &mut ps, &mut ms, &mut ss);
+                    assert_eq!(r, if off == 0 { Ok(()) } else { Err(DijkstraError::OffTheSet { cells: off }) });
+                    assert_eq!((ds.len(), ps.len(), ms.len()), (cells.len(), cells.len(), cells.len()));
+                    for (p, &c) in cells.iter().enumerate() {
+                        assert_eq!((ds[p].to_bits(), ps[p], ms[p].to_bits()), (dist[c].to_bits(), pred[c], path[c].to_bits()), "cell {c}");
+                    }
+                    ss.sort_unstable();
+                    let mut want = settled.clone();
+                    want.sort_unstable();
+                    assert_eq!(ss, want);
+                }
+                d.force_heap = false;
+            }
+            let r = d.run_from_onto(case.goal, &[0; 3], 3, &mut dist, &mut pred, &mut path, &mut settled);
+            assert_eq!(r, Err(DijkstraError::LengthMismatch { cells: n }));
         }
     }
 

@@ -403,7 +403,11 @@ fn run_field(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
     let geo = rows(&w.data.geodesic);
     let run = w.run;
     let cfg = &run.config.get().field;
-    let fields: Vec<FieldRow> = geo.par_iter().map_init(FieldScratch::default, |s, g| field_row(g, &run.tables.geometry, cfg, s)).collect();
+    let fields: Vec<FieldRow> = geo
+        .par_iter()
+        .map_init(FieldScratch::default, |s, g| field_row(g, &run.tables.geometry, cfg, s))
+        .collect::<Result<_, _>>()
+        .map_err(|e| PipelineError::Table { table: "fields".to_string(), shard: w.shard.index, message: e.to_string() })?;
     let counts = BTreeMap::from([("fields".to_string(), fields.len() as u64)]);
     Ok(StageOutput { tables: vec![output("fields", &Arc::new(fields))], counts })
 }

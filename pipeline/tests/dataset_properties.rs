@@ -149,11 +149,12 @@ fn distances_are_ordered(b: &Built) {
     let g = &b.ctx.geometry;
     for geo in b.geo.iter().step_by(3) {
         let (gx, gy) = g.center(geo.goal_row as usize, geo.goal_col as usize);
-        let max_dw = geo.d_w.iter().copied().filter(|d| d.is_finite()).fold(0f32, f32::max);
+        let (d_w, d_m) = (geo.d_w.to_dense(), geo.d_m.to_dense());
+        let max_dw = d_w.iter().copied().filter(|d| d.is_finite()).fold(0f32, f32::max);
         assert_eq!(geo.b_obs, geo.w_g * max_dw + 1.0, "b_obs = w_g max finite D_w + 1");
-        assert_eq!(geo.reachable_cells as usize, geo.d_w.iter().filter(|d| d.is_finite()).count());
+        assert_eq!(geo.reachable().len(), d_w.iter().filter(|d| d.is_finite()).count());
         for i in 0..g.cells() {
-            let (dw, dm) = (geo.d_w[i], geo.d_m[i]);
+            let (dw, dm) = (d_w[i], d_m[i]);
             if !dw.is_finite() {
                 assert!(!dm.is_finite());
                 continue;
@@ -171,15 +172,16 @@ fn field_directions_are_unit_and_escapes_approach_free_space(b: &Built) {
     let n = g.cells();
     let (mut dist, mut checked_escape) = (vec![0f32; n], 0usize);
     for (geo, f) in b.geo.iter().zip(&b.fields).step_by(5) {
-        let reach: Vec<bool> = geo.d_w.iter().map(|d| d.is_finite()).collect();
+        let (d_w, d_m) = (geo.d_w.to_dense(), geo.d_m.to_dense());
+        let reach: Vec<bool> = d_w.iter().map(|d| d.is_finite()).collect();
         edt.run(&reach, g.rows, g.cols, &mut dist, None);
         for i in 0..n {
             let (vx, vy) = (f.field.get(2 * i), f.field.get(2 * i + 1));
             let mag = (vx * vx + vy * vy).sqrt();
             if reach[i] {
                 // |V| = D_m / v_norm with a unit direction (f16 storage: relative error ~1e-3).
-                let want = geo.d_m[i] / 5.0;
-                if geo.d_m[i] > 0.0 {
+                let want = d_m[i] / 5.0;
+                if d_m[i] > 0.0 {
                     assert!((mag - want).abs() <= 2e-3 * want.max(0.05), "cell {i}: |V| {mag}, D_m/v_norm {want}");
                 } else {
                     assert_eq!(mag, 0.0);

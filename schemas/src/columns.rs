@@ -14,6 +14,7 @@ use arrow_buffer::{Buffer, OffsetBuffer};
 use arrow_schema::{DataType, Field, FieldRef, Schema};
 use half::f16;
 
+use crate::cells::{Background, CellValues};
 use crate::SchemaError;
 
 /// A value stored in raster blobs: little-endian, fixed width.
@@ -135,6 +136,40 @@ impl Cols {
             bytes.resize(start + n * T::BYTES, 0);
             for (out, &x) in bytes[start..].chunks_exact_mut(T::BYTES).zip(row) {
                 x.put(out);
+            }
+            rows += 1;
+        }
+        let width = (n * T::BYTES) as i32;
+        debug_assert_eq!(bytes.len(), rows * n * T::BYTES);
+        self.push(name, Arc::new(FixedSizeBinaryArray::new(width, Buffer::from_vec(bytes), None)), false);
+        Ok(())
+    }
+
+    /// A raster column (as [`Cols::raster`]) from rows held by their cell values: each row's
+    /// background, then its values on its cells.
+    pub fn raster_cells<'a, T: RasterValue + 'a>(
+        &mut self,
+        name: &str,
+        n: usize,
+        v: impl Iterator<Item = &'a CellValues<T>>,
+    ) -> Result<(), SchemaError> {
+        let mut bytes = Vec::new();
+        let mut rows = 0usize;
+        for row in v {
+            if row.len() != n {
+                return Err(SchemaError::Shape { column: name.to_string(), expected: n, got: row.len() });
+            }
+            let start = bytes.len();
+            bytes.resize(start + n * T::BYTES, 0);
+            let out = &mut bytes[start..];
+            match row.background() {
+                Background::Uniform(x) => out.chunks_exact_mut(T::BYTES).for_each(|o| x.put(o)),
+                Background::Shared(b) => out.chunks_exact_mut(T::BYTES).zip(b.iter()).for_each(|(o, &x)| x.put(o)),
+            }
+            let width_bytes = row.width() * T::BYTES;
+            for (&cell, values) in row.cells().cells().iter().zip(row.values().chunks_exact(row.width())) {
+                let at = cell as usize * width_bytes;
+                out[at..at + width_bytes].chunks_exact_mut(T::BYTES).zip(values).for_each(|(o, &x)| x.put(o));
             }
             rows += 1;
         }

@@ -2,12 +2,14 @@
 //! Arrow schema: one source of truth. Each table's batch carries `cofls.schema_version` and
 //! `cofls.table` in its Arrow metadata; raster tables also carry their [`RasterGeometry`].
 
+pub mod cells;
 pub mod columns;
 pub mod family;
 pub mod geometry;
 pub mod parquet_io;
 pub mod tables;
 
+pub use cells::{Background, CellSet, CellValues};
 pub use family::{Family, Side, OBJECT_ALLOW_LIST};
 pub use geometry::RasterGeometry;
 pub use tables::*;

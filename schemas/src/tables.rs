@@ -2,10 +2,12 @@
 //! stable names of the dataset (see ARCHITECTURE.md and the README).
 
 use std::collections::HashMap;
+use std::sync::Arc;
 
 use arrow_array::{Array, RecordBatch};
 use half::f16;
 
+use crate::cells::{CellSet, CellValues};
 use crate::columns::{opt, opt_str, row_array, ColReader, Cols};
 use crate::geometry::{RasterGeometry, RASTER_METADATA_KEY};
 use crate::{SchemaError, SCHEMA_VERSION};
@@ -506,19 +508,26 @@ pub struct GeodesicRow {
     pub goal_row: u16,
     pub goal_col: u16,
     pub stop_snapped: bool,
-    pub reachable_cells: u32,
     /// Cost-weighted distance-to-go and metric distance-to-go at the agent cell.
     pub agent_d_w: f32,
     pub agent_d_m: f32,
     pub w_g: f32,
     pub w_obs: f32,
     pub b_obs: f32,
-    /// Cost-weighted distance-to-go D_w; +inf where the goal is unreachable.
-    pub d_w: Vec<f32>,
-    /// Metric predecessor-path length D_m; +inf where unreachable.
-    pub d_m: Vec<f32>,
-    /// Predecessor code per cell (see [`PRED_STEPS`]).
-    pub pred: Vec<u8>,
+    /// Cost-weighted distance-to-go D_w on the reachable cells; +inf elsewhere (where the goal
+    /// is unreachable). Its cell set is the reachable set, shared by `d_m` and `pred`.
+    pub d_w: CellValues<f32>,
+    /// Metric predecessor-path length D_m on the reachable cells; +inf elsewhere.
+    pub d_m: CellValues<f32>,
+    /// Predecessor code per cell (see [`PRED_STEPS`]); [`PRED_NONE`] off the reachable cells.
+    pub pred: CellValues<u8>,
+}
+
+impl GeodesicRow {
+    /// The cells from which the goal is reachable (finite D_w).
+    pub fn reachable(&self) -> &Arc<CellSet> {
+        self.d_w.cells()
+    }
 }
 
 impl Table for GeodesicRow {
@@ -538,15 +547,15 @@ impl Table for GeodesicRow {
         c.u16("goal_row", rows.iter().map(|r| r.goal_row));
         c.u16("goal_col", rows.iter().map(|r| r.goal_col));
         c.bool("stop_snapped", rows.iter().map(|r| r.stop_snapped));
-        c.u32("reachable_cells", rows.iter().map(|r| r.reachable_cells));
+        c.u32("reachable_cells", rows.iter().map(|r| r.reachable().len() as u32));
         c.f32("agent_d_w", rows.iter().map(|r| r.agent_d_w));
         c.f32("agent_d_m", rows.iter().map(|r| r.agent_d_m));
         c.f32("w_g", rows.iter().map(|r| r.w_g));
         c.f32("w_obs", rows.iter().map(|r| r.w_obs));
         c.f32("b_obs", rows.iter().map(|r| r.b_obs));
-        c.raster("d_w", n, rows.iter().map(|r| r.d_w.as_slice()))?;
-        c.raster("d_m", n, rows.iter().map(|r| r.d_m.as_slice()))?;
-        c.raster("pred", n, rows.iter().map(|r| r.pred.as_slice()))?;
+        c.raster_cells("d_w", n, rows.iter().map(|r| &r.d_w))?;
+        c.raster_cells("d_m", n, rows.iter().map(|r| &r.d_m))?;
+        c.raster_cells("pred", n, rows.iter().map(|r| &r.pred))?;
         let steps = "codes 0..7 = (d_row, d_col) (1,0) (1,1) (0,1) (-1,1) (-1,0) (-1,-1) (0,-1) (1,-1); 255 = none";
         c.finish(metadata::<Self>(ctx, &[("cofls.pred_codes", steps.to_string())]))
     }
@@ -560,12 +569,26 @@ impl Table for GeodesicRow {
         let (ss, rc, adw, adm) = (r.bool("stop_snapped")?, r.u32("reachable_cells")?, r.f32("agent_d_w")?, r.f32("agent_d_m")?);
         let (wg, wo, bo) = (r.f32("w_g")?, r.f32("w_obs")?, r.f32("b_obs")?);
         let (dw, dm, pred) = (r.raster::<f32>("d_w", n)?, r.raster::<f32>("d_m", n)?, r.raster::<u8>("pred", n)?);
-        Ok(dw
-            .into_iter()
-            .zip(dm)
-            .zip(pred)
-            .enumerate()
-            .map(|(i, ((d_w, d_m), pred))| GeodesicRow {
+        let mut previous: Option<Arc<CellSet>> = None;
+        let mut out = Vec::with_capacity(dw.len());
+        for (i, ((d_w, d_m), pred)) in dw.into_iter().zip(dm).zip(pred).enumerate() {
+            // The slots of a frame come one after the other and share their reachable set.
+            let finite: Vec<bool> = d_w.iter().map(|d| d.is_finite()).collect();
+            let reachable = match previous.take() {
+                Some(set) if set.positions().iter().zip(&finite).all(|(&p, &f)| (p != CellSet::ABSENT) == f) => set,
+                _ => Arc::new(CellSet::from_mask(&finite)),
+            };
+            if reachable.len() != rc.value(i) as usize {
+                return Err(SchemaError::Invalid(format!(
+                    "geodesic row {i}: reachable_cells is {} but d_w has {} finite cells",
+                    rc.value(i),
+                    reachable.len()
+                )));
+            }
+            if let Some(&code) = pred.iter().find(|&&p| usize::from(p) >= PRED_STEPS.len() && p != PRED_NONE) {
+                return Err(SchemaError::Invalid(format!("geodesic row {i}: pred holds code {code}, not 0..7 or {PRED_NONE}")));
+            }
+            let row = GeodesicRow {
                 episode_id: id.value(i).to_string(),
                 frame_idx: fi.value(i),
                 slot: slot.value(i),
@@ -576,34 +599,38 @@ impl Table for GeodesicRow {
                 goal_row: gr.value(i),
                 goal_col: gc.value(i),
                 stop_snapped: ss.value(i),
-                reachable_cells: rc.value(i),
                 agent_d_w: adw.value(i),
                 agent_d_m: adm.value(i),
                 w_g: wg.value(i),
                 w_obs: wo.value(i),
                 b_obs: bo.value(i),
-                d_w,
-                d_m,
-                pred,
-            })
-            .collect())
+                d_w: CellValues::compact(&d_w, reachable.clone(), f32::INFINITY, "d_w")?,
+                d_m: CellValues::compact(&d_m, reachable.clone(), f32::INFINITY, "d_m")?,
+                pred: CellValues::compact(&pred, reachable.clone(), PRED_NONE, "pred")?,
+            };
+            previous = Some(reachable);
+            out.push(row);
+        }
+        Ok(out)
     }
 }
 
 // ---------------------------------------------------------------------------------------------
 // fields
 
+/// A slot's field, two values (v_fwd, v_lft) per cell, in its stored dtype.
 #[derive(Debug, Clone, PartialEq)]
 pub enum FieldValues {
-    F16(Vec<f16>),
-    F32(Vec<f32>),
+    F16(CellValues<f16>),
+    F32(CellValues<f32>),
 }
 
 impl FieldValues {
+    /// Value `i` of the dense (rows, cols, 2) raster, as f32.
     pub fn get(&self, i: usize) -> f32 {
         match self {
-            Self::F16(v) => v[i].to_f32(),
-            Self::F32(v) => v[i],
+            Self::F16(v) => v.get(i).to_f32(),
+            Self::F32(v) => v.get(i),
         }
     }
     pub fn len(&self) -> usize {
@@ -641,24 +668,24 @@ impl Table for FieldRow {
         let wrong = || SchemaError::Invalid(format!("a field row is not {}", ctx.field_dtype.as_str()));
         match ctx.field_dtype {
             FieldDtype::F16 => {
-                let vals: Vec<&[f16]> = rows
+                let vals: Vec<&CellValues<f16>> = rows
                     .iter()
                     .map(|r| match &r.field {
-                        FieldValues::F16(v) => Ok(v.as_slice()),
+                        FieldValues::F16(v) => Ok(v),
                         FieldValues::F32(_) => Err(wrong()),
                     })
                     .collect::<Result<_, _>>()?;
-                c.raster("field", n, vals.into_iter())?;
+                c.raster_cells("field", n, vals.into_iter())?;
             }
             FieldDtype::F32 => {
-                let vals: Vec<&[f32]> = rows
+                let vals: Vec<&CellValues<f32>> = rows
                     .iter()
                     .map(|r| match &r.field {
-                        FieldValues::F32(v) => Ok(v.as_slice()),
+                        FieldValues::F32(v) => Ok(v),
                         FieldValues::F16(_) => Err(wrong()),
                     })
                     .collect::<Result<_, _>>()?;
-                c.raster("field", n, vals.into_iter())?;
+                c.raster_cells("field", n, vals.into_iter())?;
             }
         }
         c.finish(metadata::<Self>(ctx, &[("cofls.field_dtype", ctx.field_dtype.as_str().to_string())]))
@@ -670,8 +697,8 @@ impl Table for FieldRow {
         let r = ColReader::new(batch, Self::NAME);
         let (id, fi, slot, cand) = (r.str("episode_id")?, r.u32("frame_idx")?, r.u8("slot")?, r.u16("candidate")?);
         let fields: Vec<FieldValues> = match ctx.field_dtype {
-            FieldDtype::F16 => r.raster::<f16>("field", n)?.into_iter().map(FieldValues::F16).collect(),
-            FieldDtype::F32 => r.raster::<f32>("field", n)?.into_iter().map(FieldValues::F32).collect(),
+            FieldDtype::F16 => r.raster::<f16>("field", n)?.into_iter().map(|v| FieldValues::F16(CellValues::dense(v, 2))).collect(),
+            FieldDtype::F32 => r.raster::<f32>("field", n)?.into_iter().map(|v| FieldValues::F32(CellValues::dense(v, 2))).collect(),
         };
         Ok(fields
             .into_iter()
@@ -808,4 +835,75 @@ pub fn replay_from_batch(batch: &RecordBatch) -> Result<Vec<ReplayRow>, SchemaEr
             semantic: sem.value(i).to_vec(),
         })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ctx() -> TableContext {
+        let geometry = RasterGeometry::new(1.0, 0.25, std::f64::consts::FRAC_PI_2, 1.0).unwrap();
+        TableContext { geometry, field_dtype: FieldDtype::F16, trajectory_points: 101 }
+    }
+
+    fn geodesic_row(reach: &Arc<CellSet>, slot: u8, d_w: Vec<f32>, d_m_fill: f32, pred: Vec<u8>) -> GeodesicRow {
+        let d_m: Vec<f32> = d_w.iter().map(|d| d * 0.5).collect();
+        GeodesicRow {
+            episode_id: "ep".into(),
+            frame_idx: 3,
+            slot,
+            candidate: u16::from(slot),
+            family: "anchor".into(),
+            agent_row: 0,
+            agent_col: 4,
+            goal_row: 1,
+            goal_col: 4,
+            stop_snapped: false,
+            agent_d_w: 1.0,
+            agent_d_m: 0.5,
+            w_g: 1.0,
+            w_obs: 5.0,
+            b_obs: 2.0,
+            d_w: CellValues::on_cells(f32::INFINITY, reach, d_w).unwrap(),
+            d_m: CellValues::on_cells(d_m_fill, reach, d_m).unwrap(),
+            pred: CellValues::on_cells(PRED_NONE, reach, pred).unwrap(),
+        }
+    }
+
+    fn reach(ctx: &TableContext, cells: &[usize]) -> Arc<CellSet> {
+        let mut mask = vec![false; ctx.geometry.cells()];
+        cells.iter().for_each(|&c| mask[c] = true);
+        Arc::new(CellSet::from_mask(&mask))
+    }
+
+    /// Geodesic rows written dense read back held by their reachable sets, shared between the
+    /// consecutive rows of a frame.
+    #[test]
+    fn geodesic_rows_round_trip_on_shared_reachable_sets() {
+        let ctx = ctx();
+        let (a, b) = (reach(&ctx, &[4, 5, 13]), reach(&ctx, &[2, 4]));
+        let rows = vec![
+            geodesic_row(&a, 0, vec![1.0, 2.0, 0.0], f32::INFINITY, vec![0, 6, PRED_NONE]),
+            geodesic_row(&a, 1, vec![3.0, 0.0, 1.0], f32::INFINITY, vec![2, PRED_NONE, 4]),
+            geodesic_row(&b, 0, vec![0.0, 1.5], f32::INFINITY, vec![PRED_NONE, 6]),
+        ];
+        let back = GeodesicRow::from_batch(&GeodesicRow::to_batch(&rows, &ctx).unwrap(), &ctx).unwrap();
+        assert_eq!(back, rows);
+        assert!(Arc::ptr_eq(back[0].reachable(), back[1].reachable()));
+        assert_eq!(back[2].reachable().cells(), &[2, 4]);
+        assert_eq!((back[0].d_w.get(13), back[0].d_w.get(12), back[0].pred.get(12)), (0.0, f32::INFINITY, PRED_NONE));
+    }
+
+    #[test]
+    fn inconsistent_geodesic_rasters_are_errors_naming_what_is_wrong() {
+        let ctx = ctx();
+        let a = reach(&ctx, &[4, 5]);
+        let read = |row: GeodesicRow| GeodesicRow::from_batch(&GeodesicRow::to_batch(&[row], &ctx).unwrap(), &ctx).unwrap_err().to_string();
+        let unreachable_cell = read(geodesic_row(&a, 0, vec![1.0, f32::INFINITY], f32::INFINITY, vec![0, 0]));
+        assert!(unreachable_cell.contains("reachable_cells is 2 but d_w has 1 finite cells"), "{unreachable_cell}");
+        let d_m_off_the_set = read(geodesic_row(&a, 0, vec![1.0, 0.0], 7.0, vec![0, PRED_NONE]));
+        assert!(d_m_off_the_set.contains("d_m: cell 0 holds 7.0 where inf is expected"), "{d_m_off_the_set}");
+        let bad_code = read(geodesic_row(&a, 0, vec![1.0, 0.0], f32::INFINITY, vec![9, PRED_NONE]));
+        assert!(bad_code.contains("pred holds code 9"), "{bad_code}");
+    }
 }

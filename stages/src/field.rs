@@ -1,7 +1,8 @@
 //! Stage 5, field: the stored velocity field of a slot (SPEC 5.5).
 //!
 //! Inputs: a slot's `geodesic` row and its frame's `bev` row. Output: one `fields` row, V of shape
-//! (rows, cols, 2) with components (v_fwd, v_lft), computed in f32 and stored as f16 or f32.
+//! (rows, cols, 2) with components (v_fwd, v_lft), computed in f32 and stored as f16 or f32; held as the
+//! frame's escape field (shared by its slots) with the slot's values on its reachable cells.
 //!
 //! On reachable cells (finite D_w): u = -grad Phi / (|grad Phi| + eps) with Phi = w_g D_w, the
 //! gradient taken from reachable values only (central differences where both neighbours on an
@@ -16,9 +17,10 @@
 
 use cofls_kernels::dijkstra::{PRED_NONE, STEPS};
 use cofls_kernels::edt::Edt;
-use cofls_schemas::{FieldRow, FieldValues, GeodesicRow, RasterGeometry};
+use cofls_schemas::{Background, CellSet, CellValues, FieldRow, FieldValues, GeodesicRow, RasterGeometry, SchemaError};
 use half::{f16, slice::HalfFloatSliceExt};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 pub const NAME: &str = "field";
 pub const VERSION: u32 = 1;
@@ -60,38 +62,37 @@ impl FieldConfig {
 
 /// Reusable buffers of one worker. Everything that depends only on the reachable set (which all
 /// slots of a frame share), the geometry and the escape speed is cached for them: the scaled
-/// escape vectors and the stencil of each reachable cell.
+/// escape vectors (every slot's field off the reachable set) and the stencil of each reachable
+/// cell.
 #[derive(Default)]
 pub struct FieldScratch {
     /// The reachable set the cache is for.
-    reach: Vec<bool>,
+    reachable: Option<Arc<CellSet>>,
     /// `s_esc` times the unit vectors (v_fwd, v_lft) toward the nearest reachable cell; zero on
-    /// reachable cells: the field of a slot before its reachable cells are written.
-    escape: Vec<f32>,
-    /// Reachable cells with the axis neighbours that are reachable too.
+    /// reachable cells (in f32 and in f16, the stored backgrounds).
+    escape: Arc<Vec<f32>>,
+    escape_f16: Arc<Vec<f16>>,
+    /// The stencils of the reachable cells, in the set's order.
     stencils: Vec<Stencil>,
+    reach: Vec<bool>,
     nearest: Vec<u32>,
     dist: Vec<f32>,
     edt: Edt,
-    /// `escape` in f16, the stored field of a slot before its reachable cells are written.
-    escape_f16: Vec<f16>,
     /// Row and column of every cell index (for the nearest sites).
     cell_row_col: Vec<[u16; 2]>,
-    /// The field at the reachable cells of the slot being computed, in stencil order (f32 and
-    /// f16, interleaved): computed compactly, then scattered into a copy of the escape field.
+    /// The field at the reachable cells of the slot being computed, in the set's order.
     reachable_v: Vec<f32>,
-    reachable_v_f16: Vec<f16>,
     /// What the cache is for: (rows, cols, res_m bits, escape speed bits).
     cached_key: Option<(usize, usize, u64, u32)>,
 }
 
-/// A reachable cell with its gradient stencil: along each axis (rows = x_fwd, columns = y_lft)
-/// the component is `(d_w[b] - d_w[a]) * scale`, central over the two reachable neighbours
-/// (`scale` = 1 / (2 res)), one-sided with the cell itself where one neighbour is reachable
-/// (1 / res), and `scale` = 0 where none is (the predecessor direction is used instead).
+/// A reachable cell's gradient stencil, in positions of the reachable set: along each axis
+/// (rows = x_fwd, columns = y_lft) the component is `(d_w[b] - d_w[a]) * scale`, central over
+/// the two reachable neighbours (`scale` = 1 / (2 res)), one-sided with the cell itself where
+/// one neighbour is reachable (1 / res), and `scale` = 0 where none is (the predecessor
+/// direction is used instead).
 #[derive(Debug, Clone, Copy)]
 struct Stencil {
-    i: u32,
     row: [u32; 2],
     col: [u32; 2],
     row_scale: f32,
@@ -99,40 +100,42 @@ struct Stencil {
 }
 
 impl FieldScratch {
-    /// Escape vectors and stencils for `self.reach`.
-    fn update_for_reach(&mut self, g: &RasterGeometry, escape_speed: f32) {
+    /// Escape vectors and stencils for `reachable`.
+    fn update_for(&mut self, reachable: &Arc<CellSet>, g: &RasterGeometry, escape_speed: f32) {
         let n = g.cells();
         if self.cell_row_col.len() != n || self.cell_row_col.last() != Some(&[(g.rows - 1) as u16, (g.cols - 1) as u16]) {
             self.cell_row_col.clear();
             self.cell_row_col.extend((0..g.rows).flat_map(|r| (0..g.cols).map(move |c| [r as u16, c as u16])));
         }
+        self.reach.clear();
+        self.reach.extend(reachable.positions().iter().map(|&p| p != CellSet::ABSENT));
         self.nearest.resize(n, u32::MAX);
         self.dist.resize(n, 0.0);
         self.edt.run(&self.reach, g.rows, g.cols, &mut self.dist, Some(&mut self.nearest));
-        self.fill_escape(escape_speed);
-        self.escape_f16.clear();
-        self.escape_f16.resize(self.escape.len(), f16::ZERO);
-        self.escape_f16.convert_from_f32_slice(&self.escape);
+        let mut escape = std::mem::take(Arc::make_mut(&mut self.escape));
+        self.fill_escape(escape_speed, &mut escape);
+        let mut escape_f16 = vec![f16::ZERO; escape.len()];
+        escape_f16.convert_from_f32_slice(&escape);
+        (self.escape, self.escape_f16) = (Arc::new(escape), Arc::new(escape_f16));
         self.stencils.clear();
         let inv_res = (1.0 / g.res_m) as f32;
-        for (i, _) in self.reach.iter().enumerate().filter(|(_, &r)| r) {
-            self.stencils.push(self.stencil(g, i / g.cols, i % g.cols, inv_res));
-        }
+        self.stencils.extend(reachable.cells().iter().map(|&i| stencil(reachable, g, i as usize, inv_res)));
+        self.reachable = Some(reachable.clone());
     }
 
     /// `s_esc (site - cell) / |site - cell|` for every unreachable cell with a nearest site, zero
     /// elsewhere. The EDT's distance is that norm (the correctly rounded square root of the exact
     /// squared distance, also where that exceeds 2^24 and an f32 sum of squares would not be
     /// exact), so its reciprocals come first, in a loop of their own that vectorises.
-    fn fill_escape(&mut self, escape_speed: f32) {
+    fn fill_escape(&mut self, escape_speed: f32, escape: &mut Vec<f32>) {
         let n = self.reach.len();
         for d in &mut self.dist {
             *d = 1.0 / *d;
         }
-        self.escape.clear();
-        self.escape.resize(2 * n, 0.0);
+        escape.clear();
+        escape.resize(2 * n, 0.0);
         let cells = self.reach.iter().zip(&self.nearest).zip(&self.dist).zip(&self.cell_row_col);
-        for ((((&reachable, &site), &inv_d), &[row, col]), out) in cells.zip(self.escape.chunks_exact_mut(2)) {
+        for ((((&reachable, &site), &inv_d), &[row, col]), out) in cells.zip(escape.chunks_exact_mut(2)) {
             let Some(&[site_row, site_col]) = self.cell_row_col.get(site as usize) else { continue };
             if !reachable {
                 let (dx, dy) = (f32::from(site_row) - f32::from(row), f32::from(site_col) - f32::from(col));
@@ -141,43 +144,28 @@ impl FieldScratch {
             }
         }
     }
+}
 
-    fn stencil(&self, g: &RasterGeometry, r: usize, c: usize, inv_res: f32) -> Stencil {
-        let i = r * g.cols + c;
-        let reachable = |ok: bool, j: usize| (ok && self.reach[j]).then_some(j);
-        let axis = |prev: Option<usize>, next: Option<usize>| match (prev, next) {
-            (Some(a), Some(b)) => ([a as u32, b as u32], 0.5 * inv_res),
-            (None, Some(b)) => ([i as u32, b as u32], inv_res),
-            (Some(a), None) => ([a as u32, i as u32], inv_res),
-            (None, None) => ([i as u32, i as u32], 0.0),
-        };
-        let (row, row_scale) = axis(reachable(r > 0, i.wrapping_sub(g.cols)), reachable(r + 1 < g.rows, i + g.cols));
-        let (col, col_scale) = axis(reachable(c > 0, i.wrapping_sub(1)), reachable(c + 1 < g.cols, i + 1));
-        Stencil { i: i as u32, row, col, row_scale, col_scale }
-    }
+fn stencil(reachable: &CellSet, g: &RasterGeometry, i: usize, inv_res: f32) -> Stencil {
+    let (r, c) = (i / g.cols, i % g.cols);
+    let at = reachable.position(i).unwrap_or(0) as u32;
+    let position = |ok: bool, j: usize| if ok { reachable.position(j).map(|p| p as u32) } else { None };
+    let axis = |prev: Option<u32>, next: Option<u32>| match (prev, next) {
+        (Some(a), Some(b)) => ([a, b], 0.5 * inv_res),
+        (None, Some(b)) => ([at, b], inv_res),
+        (Some(a), None) => ([a, at], inv_res),
+        (None, None) => ([at, at], 0.0),
+    };
+    let (row, row_scale) = axis(position(r > 0, i.wrapping_sub(g.cols)), position(r + 1 < g.rows, i + g.cols));
+    let (col, col_scale) = axis(position(c > 0, i.wrapping_sub(1)), position(c + 1 < g.cols, i + 1));
+    Stencil { row, col, row_scale, col_scale }
 }
 
 /// The velocity field of one slot, in f32 (components interleaved (v_fwd, v_lft)).
-pub fn velocity_field(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) -> Vec<f32> {
+pub fn velocity_field(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) -> Result<Vec<f32>, SchemaError> {
     fill_reachable_values(geo, g, cfg, s);
-    scatter(s.escape.clone(), &s.stencils, &s.reachable_v)
-}
-
-/// The escape field with the values of the reachable cells written in.
-fn scatter<T: Copy>(mut field: Vec<T>, stencils: &[Stencil], reachable_v: &[T]) -> Vec<T> {
-    for (st, v) in stencils.iter().zip(reachable_v.chunks_exact(2)) {
-        let i = st.i as usize;
-        if let Some(out) = field.get_mut(2 * i..2 * i + 2) {
-            out.copy_from_slice(v);
-        }
-    }
-    field
-}
-
-/// Whether the finite cells of `d_w` are exactly `reach` (without early exit, so it vectorises:
-/// consecutive slots of a frame share their reachable set, and this is checked for every slot).
-fn same_reachable_set(d_w: &[f32], reach: &[bool]) -> bool {
-    d_w.len() == reach.len() && d_w.iter().zip(reach).fold(0u8, |diff, (d, &r)| diff | u8::from(d.is_finite() != r)) == 0
+    let (background, cells) = (Background::Shared(s.escape.clone()), geo.reachable().clone());
+    Ok(CellValues::new(background, cells, std::mem::take(&mut s.reachable_v), 2)?.to_dense())
 }
 
 /// The cache for the slot's reachable set, and the field at its reachable cells into
@@ -185,29 +173,28 @@ fn same_reachable_set(d_w: &[f32], reach: &[bool]) -> bool {
 fn fill_reachable_values(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) {
     let esc = cfg.escape_speed as f32;
     let key = Some((g.rows, g.cols, g.res_m.to_bits(), esc.to_bits()));
-    if s.cached_key != key || !same_reachable_set(&geo.d_w, &s.reach) {
-        s.reach.clear();
-        s.reach.extend(geo.d_w.iter().map(|d| d.is_finite()));
-        s.update_for_reach(g, esc);
+    let reachable = geo.reachable();
+    let cached = s.reachable.as_ref().is_some_and(|c| Arc::ptr_eq(c, reachable) || c == reachable);
+    if s.cached_key != key || !cached {
+        s.update_for(reachable, g, esc);
         s.cached_key = key;
     }
     let inv_norm = (1.0 / cfg.v_norm) as f32;
     let eps = cfg.epsilon as f32;
-    let (d_w, d_m, pred) = (&geo.d_w[..], &geo.d_m[..], &geo.pred[..]);
+    let (d_w, d_m, pred) = (geo.d_w.values(), geo.d_m.values(), geo.pred.values());
+    let at = |j: u32| d_w.get(j as usize).copied().unwrap_or(0.0);
     s.reachable_v.clear();
-    s.reachable_v.extend(s.stencils.iter().flat_map(|st| {
-        let i = st.i as usize;
-        let at = |j: u32| d_w.get(j as usize).copied().unwrap_or(0.0);
+    s.reachable_v.extend(s.stencils.iter().enumerate().flat_map(|(k, st)| {
         let gx = geo.w_g * ((at(st.row[1]) - at(st.row[0])) * st.row_scale);
         let gy = geo.w_g * ((at(st.col[1]) - at(st.col[0])) * st.col_scale);
         let norm = (gx * gx + gy * gy).sqrt();
         let u = if st.row_scale == 0.0 || st.col_scale == 0.0 || norm <= eps {
-            predecessor_direction(pred.get(i).copied().unwrap_or(PRED_NONE))
+            predecessor_direction(pred.get(k).copied().unwrap_or(PRED_NONE))
         } else {
             let inv = -1.0 / (norm + eps);
             [gx * inv, gy * inv]
         };
-        let scale = d_m.get(i).copied().unwrap_or(0.0) * inv_norm;
+        let scale = d_m.get(k).copied().unwrap_or(0.0) * inv_norm;
         [scale * u[0], scale * u[1]]
     }));
 }
@@ -222,19 +209,20 @@ fn predecessor_direction(pred: u8) -> [f32; 2] {
     [f32::from(dr) / norm, f32::from(dc) / norm]
 }
 
-/// The stored `fields` row of a slot.
-pub fn field_row(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) -> FieldRow {
+/// The stored `fields` row of a slot: the frame's escape field with the slot's values on its
+/// reachable cells. Errors only if the geodesic row's rasters do not share one cell set.
+pub fn field_row(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) -> Result<FieldRow, SchemaError> {
     fill_reachable_values(geo, g, cfg, s);
+    let cells = geo.reachable().clone();
     let field = match cfg.dtype {
-        StoredDtype::F32 => FieldValues::F32(scatter(s.escape.clone(), &s.stencils, &s.reachable_v)),
+        StoredDtype::F32 => FieldValues::F32(CellValues::new(Background::Shared(s.escape.clone()), cells, s.reachable_v.clone(), 2)?),
         StoredDtype::F16 => {
-            s.reachable_v_f16.clear();
-            s.reachable_v_f16.resize(s.reachable_v.len(), f16::ZERO);
-            s.reachable_v_f16.convert_from_f32_slice(&s.reachable_v);
-            FieldValues::F16(scatter(s.escape_f16.clone(), &s.stencils, &s.reachable_v_f16))
+            let mut values = vec![f16::ZERO; s.reachable_v.len()];
+            values.convert_from_f32_slice(&s.reachable_v);
+            FieldValues::F16(CellValues::new(Background::Shared(s.escape_f16.clone()), cells, values, 2)?)
         }
     };
-    FieldRow { episode_id: geo.episode_id.clone(), frame_idx: geo.frame_idx, slot: geo.slot, candidate: geo.candidate, field }
+    Ok(FieldRow { episode_id: geo.episode_id.clone(), frame_idx: geo.frame_idx, slot: geo.slot, candidate: geo.candidate, field })
 }
 
 #[cfg(test)]

@@ -16,12 +16,16 @@
 //!
 //! Invariants: every retained slot's agent cell reaches its goal (finite D_w); D_w >= D_m; the
 //! predecessor chain of every reachable cell ends at the goal.
+//!
+//! A row's rasters are held by the frame's reachable set (every slot's goal is in it, so the
+//! Dijkstra settles exactly that set), which its slots share.
 
 use cofls_bundle::ReasonCode;
 use cofls_kernels::dijkstra::{GridDijkstra, PRED_NONE};
 use cofls_kernels::grid::reachable_from;
-use cofls_schemas::{mask_bits, BevRow, Family, GeodesicRow, RasterGeometry, RejectRow, SlotRow};
+use cofls_schemas::{mask_bits, BevRow, CellSet, CellValues, Family, GeodesicRow, RasterGeometry, RejectRow, SlotRow};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 pub const NAME: &str = "geodesic";
 pub const VERSION: u32 = 1;
@@ -64,6 +68,8 @@ pub struct GeodesicScratch {
     eff: Vec<bool>,
     cost: Vec<f32>,
     reach: Vec<bool>,
+    /// The cells reachable from the agent: the cells of every slot's rasters.
+    reachable: Arc<CellSet>,
     settled: Vec<u32>,
     dijkstra: GridDijkstra,
 }
@@ -102,7 +108,7 @@ pub fn geodesic_frame(
         let goal =
             if is_anchor { Ok(anchor_goal(cand, g, &s.reach)) } else { alternative_goal(cand, g, &s.reach, cfg.alternative_snap_radius_m) };
         let solved = goal.and_then(|goal| {
-            let row = solve_slot(bev, cand, out.rows.len() as u8, goal, agent, g, cfg, s);
+            let row = solve_slot(bev, cand, out.rows.len() as u8, goal, agent, g, cfg, s)?;
             // Goals are chosen among the cells the agent reaches, so this holds by construction;
             // checked all the same, as SPEC states it as the rule.
             if row.agent_d_w.is_finite() {
@@ -149,6 +155,7 @@ fn prepare_frame(bev: &BevRow, g: &RasterGeometry, cfg: &GeodesicConfig, s: &mut
     s.reach.resize(n, false);
     let agent = g.idx(bev.agent_row as usize, bev.agent_col as usize);
     reachable_from(&s.eff, g.rows, g.cols, agent, &mut s.reach);
+    s.reachable = Arc::new(CellSet::from_mask(&s.reach));
     // Costs are >= 1 and finite by construction, so this cannot fail; if it did (a bug), every
     // `run_from` of the frame fails, which `dijkstra_from` handles.
     let _ = s.dijkstra.prepare(&s.eff, &s.cost, g.rows, g.cols, g.res_m as f32);
@@ -248,23 +255,31 @@ fn alternative_goal(cand: &SlotRow, g: &RasterGeometry, reach: &[bool], radius_m
     }
 }
 
+/// D_w, D_m and the predecessor codes on the reachable cells (in the set's order).
 struct Solved {
     d_w: Vec<f32>,
     d_m: Vec<f32>,
     pred: Vec<u8>,
 }
 
-fn dijkstra_from(goal: usize, g: &RasterGeometry, s: &mut GeodesicScratch) -> Solved {
+fn dijkstra_from(goal: usize, s: &mut GeodesicScratch) -> Solved {
     let (mut d_w, mut pred, mut d_m) = (Vec::new(), Vec::new(), Vec::new());
-    // On the frame's prepared grid the solver fails only for an impassable goal (or a bug), and
-    // a failure leaves every cell unreachable rather than panicking. D_m = res * D_pix comes
-    // with the run (the grid was prepared with `res` as f32).
-    if s.dijkstra.run_from_into(goal, &mut d_w, &mut pred, &mut d_m, &mut s.settled).is_err() {
-        let n = g.cells();
-        (d_w, pred, d_m) = (vec![f32::INFINITY; n], vec![PRED_NONE; n], vec![f32::INFINITY; n]);
+    let set = &s.reachable;
+    // On the frame's prepared grid the solver fails only for an impassable goal or one whose
+    // component is not the agent's (goals are reachable cells, so neither happens but through a
+    // bug), and a failure leaves every cell unreachable rather than panicking. D_m = res * D_pix
+    // comes with the run (the grid was prepared with `res` as f32).
+    if s.dijkstra.run_from_onto(goal, set.positions(), set.len(), &mut d_w, &mut pred, &mut d_m, &mut s.settled).is_err() {
+        let m = set.len();
+        (d_w, pred, d_m) = (vec![f32::INFINITY; m], vec![PRED_NONE; m], vec![f32::INFINITY; m]);
         s.settled.clear();
     }
     Solved { d_w, d_m, pred }
+}
+
+/// A raster of the slot from its values on the reachable set.
+fn on_cells<T: Copy>(fill: T, set: &Arc<CellSet>, values: Vec<T>) -> Result<CellValues<T>, String> {
+    CellValues::on_cells(fill, set, values).map_err(|e| e.to_string())
 }
 
 /// The largest finite value (0 if none) of non-NaN distances. Eight independent running maxima
@@ -295,17 +310,23 @@ fn solve_slot(
     g: &RasterGeometry,
     cfg: &GeodesicConfig,
     s: &mut GeodesicScratch,
-) -> GeodesicRow {
+) -> Result<GeodesicRow, String> {
+    // The agent cell is in M_eff (bev's invariant), hence in the set reachable from it.
+    let agent_at = s.reachable.position(agent).ok_or("the agent cell is not effective free space")?;
     let mut goal = goal;
-    let mut sol = dijkstra_from(goal, g, s);
-    let stop_snapped = cand.stop_snap && f64::from(sol.d_m[agent]) <= cfg.stop_snap_radius_m;
+    let mut sol = dijkstra_from(goal, s);
+    let stop_snapped = cand.stop_snap && f64::from(sol.d_m[agent_at]) <= cfg.stop_snap_radius_m;
     if stop_snapped && goal != agent {
         goal = agent;
-        sol = dijkstra_from(goal, g, s);
+        sol = dijkstra_from(goal, s);
     }
     let w_g = cfg.w_g as f32;
     let max_dw = max_finite(&sol.d_w);
-    GeodesicRow {
+    let (agent_d_w, agent_d_m) = (sol.d_w[agent_at], sol.d_m[agent_at]);
+    let set = &s.reachable;
+    let (d_w, d_m) = (on_cells(f32::INFINITY, set, sol.d_w)?, on_cells(f32::INFINITY, set, sol.d_m)?);
+    let pred = on_cells(PRED_NONE, set, sol.pred)?;
+    Ok(GeodesicRow {
         episode_id: bev.episode_id.clone(),
         frame_idx: bev.frame_idx,
         slot,
@@ -316,16 +337,15 @@ fn solve_slot(
         goal_row: (goal / g.cols) as u16,
         goal_col: (goal % g.cols) as u16,
         stop_snapped,
-        reachable_cells: s.settled.len() as u32,
-        agent_d_w: sol.d_w[agent],
-        agent_d_m: sol.d_m[agent],
+        agent_d_w,
+        agent_d_m,
         w_g,
         w_obs: cfg.w_obs as f32,
         b_obs: w_g * max_dw + 1.0,
-        d_w: sol.d_w,
-        d_m: sol.d_m,
-        pred: sol.pred,
-    }
+        d_w,
+        d_m,
+        pred,
+    })
 }
 
 #[cfg(test)]

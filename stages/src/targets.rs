@@ -81,7 +81,7 @@ pub fn backtrack(geo: &GeodesicRow, g: &RasterGeometry) -> Vec<[f64; 2]> {
     };
     push(r, c, &mut pts);
     for _ in 0..g.cells() {
-        let p = geo.pred[r * g.cols + c];
+        let p = geo.pred.at(r * g.cols + c, 0);
         if p == PRED_NONE {
             break;
         }

@@ -78,7 +78,7 @@ fn open_floor_goal_straight_ahead() {
     assert_eq!((geo.goal_row, geo.goal_col), (30, g.k as u16));
     // The agent is straight behind the goal: exact metric distance-to-go.
     assert!((geo.agent_d_m - 3.0).abs() < 1e-4, "{}", geo.agent_d_m);
-    let v = velocity_field(geo, &g, &FieldConfig::default(), &mut FieldScratch::default());
+    let v = velocity_field(geo, &g, &FieldConfig::default(), &mut FieldScratch::default()).unwrap();
     let (gx, gy) = g.center(30, g.k);
     for r in 0..g.rows {
         for c in 0..g.cols {
@@ -86,10 +86,10 @@ fn open_floor_goal_straight_ahead() {
             let (x, y) = g.center(r, c);
             let (dx, dy) = (gx - x, gy - y);
             let dist = dx.hypot(dy);
-            let d_m = f64::from(geo.d_m[i]);
+            let d_m = f64::from(geo.d_m.get(i));
             // 8-connected paths are octile: between the Euclidean distance and 1.0824 times it.
             assert!(d_m + 1e-4 >= dist && d_m <= 1.0824 * dist + 1e-3, "cell ({r},{c}): d_m {d_m} vs {dist}");
-            assert!(f64::from(geo.d_w[i]) + 1e-4 >= d_m);
+            assert!(f64::from(geo.d_w.get(i)) + 1e-4 >= d_m);
             if dist >= 0.25 {
                 let (vx, vy) = (f64::from(v[2 * i]), f64::from(v[2 * i + 1]));
                 let cos = (vx * dx + vy * dy) / (vx.hypot(vy) * dist);
@@ -143,7 +143,7 @@ fn wall_between_agent_and_goal() {
         assert!(f64::from(t.path_length_m) > 3.5);
     }
     // Escape vectors inside the wall point to a cell closer to effective free space.
-    let v = velocity_field(&rows[1], &g, &FieldConfig::default(), &mut FieldScratch::default());
+    let v = velocity_field(&rows[1], &g, &FieldConfig::default(), &mut FieldScratch::default()).unwrap();
     let bev = bev_from_eff(&g, &eff);
     let mut checked = 0;
     for r in 0..g.rows {
@@ -173,7 +173,7 @@ fn stop_snapped_approach_is_a_stop_with_zero_field_at_the_agent() {
     let geo = &rows[1];
     assert!(geo.stop_snapped);
     assert_eq!((geo.goal_row, geo.goal_col), (0, g.k as u16));
-    let v = velocity_field(geo, &g, &FieldConfig::default(), &mut FieldScratch::default());
+    let v = velocity_field(geo, &g, &FieldConfig::default(), &mut FieldScratch::default()).unwrap();
     let a = g.idx(0, g.k);
     assert_eq!((v[2 * a], v[2 * a + 1]), (0.0, 0.0));
     let t = target_row(geo, "approach the chair", 1, &g, &TargetsConfig::default());
@@ -233,9 +233,9 @@ fn field_cache_is_keyed_by_the_geometry_not_only_the_reachable_set() {
     // A large epsilon makes the field depend on the gradient's magnitude, not only its direction.
     let cfg = FieldConfig { epsilon: 0.5, ..FieldConfig::default() };
     let mut reused = FieldScratch::default();
-    let _ = velocity_field(geo_coarse, &coarse, &cfg, &mut reused);
-    let from_reused = velocity_field(geo_fine, &fine, &cfg, &mut reused);
-    let from_fresh = velocity_field(geo_fine, &fine, &cfg, &mut FieldScratch::default());
+    let _ = velocity_field(geo_coarse, &coarse, &cfg, &mut reused).unwrap();
+    let from_reused = velocity_field(geo_fine, &fine, &cfg, &mut reused).unwrap();
+    let from_fresh = velocity_field(geo_fine, &fine, &cfg, &mut FieldScratch::default()).unwrap();
     assert!(from_reused.iter().zip(&from_fresh).all(|(a, b)| a.to_bits() == b.to_bits()));
 }
 

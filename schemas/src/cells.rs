@@ -1,0 +1,249 @@
+//! Rasters held in memory by the cells where a row has its own values: a background (one value
+//! everywhere, or a raster shared by several rows) overridden on a set of cells shared by the
+//! same rows. The slots of a frame share their reachable set, and off it their geodesic rasters
+//! are constant and their fields equal, so a slot keeps only its reachable cells' values; the
+//! stored (Parquet) form is the dense raster, expanded when written.
+//!
+//! Invariants: a [`CellSet`]'s cells are ascending raster indices below its raster size; a
+//! [`CellValues`] has `width` values per cell of its set (in the set's order) and a background
+//! of `width` values per raster cell; equality is equality of the dense rasters.
+
+use std::sync::Arc;
+
+use crate::SchemaError;
+
+/// A set of cells of a raster of `raster_cells` cells, with the position of each in the set.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct CellSet {
+    /// Row-major raster indices, ascending.
+    cells: Vec<u32>,
+    /// Per raster cell, its position in `cells`, or [`CellSet::ABSENT`].
+    positions: Vec<u32>,
+}
+
+impl CellSet {
+    /// The position of a cell outside the set.
+    pub const ABSENT: u32 = u32::MAX;
+
+    /// The cells where `mask` is true.
+    pub fn from_mask(mask: &[bool]) -> Self {
+        let mut cells = Vec::new();
+        let positions = mask
+            .iter()
+            .enumerate()
+            .map(|(i, &inside)| {
+                if inside {
+                    cells.push(i as u32);
+                    (cells.len() - 1) as u32
+                } else {
+                    Self::ABSENT
+                }
+            })
+            .collect();
+        Self { cells, positions }
+    }
+
+    /// The empty set of a raster of `raster_cells` cells.
+    pub fn empty(raster_cells: usize) -> Self {
+        Self { cells: Vec::new(), positions: vec![Self::ABSENT; raster_cells] }
+    }
+
+    /// The cells, ascending.
+    pub fn cells(&self) -> &[u32] {
+        &self.cells
+    }
+
+    /// Per raster cell, its position in [`CellSet::cells`] or [`CellSet::ABSENT`].
+    pub fn positions(&self) -> &[u32] {
+        &self.positions
+    }
+
+    pub fn position(&self, cell: usize) -> Option<usize> {
+        self.positions.get(cell).filter(|&&p| p != Self::ABSENT).map(|&p| p as usize)
+    }
+
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+
+    /// Size of the raster the set is a subset of.
+    pub fn raster_cells(&self) -> usize {
+        self.positions.len()
+    }
+}
+
+/// What a [`CellValues`] holds off its cell set.
+#[derive(Debug, Clone)]
+pub enum Background<T> {
+    /// The same value everywhere.
+    Uniform(T),
+    /// A raster (`width` values per cell) shared by several rows.
+    Shared(Arc<Vec<T>>),
+}
+
+/// A raster of `width` values per cell: `background`, with `values` on the cells of `cells`.
+#[derive(Debug, Clone)]
+pub struct CellValues<T> {
+    background: Background<T>,
+    cells: Arc<CellSet>,
+    values: Vec<T>,
+    width: usize,
+}
+
+impl<T: Copy> CellValues<T> {
+    /// Checks that `values` has `width` values per cell of `cells` and a shared background
+    /// `width` per raster cell.
+    pub fn new(background: Background<T>, cells: Arc<CellSet>, values: Vec<T>, width: usize) -> Result<Self, SchemaError> {
+        let shape_ok = width > 0
+            && values.len() == width * cells.len()
+            && match &background {
+                Background::Uniform(_) => true,
+                Background::Shared(b) => b.len() == width * cells.raster_cells(),
+            };
+        if !shape_ok {
+            return Err(SchemaError::Invalid(format!(
+                "cell values: {} values of width {width} on {} of {} cells do not fit",
+                values.len(),
+                cells.len(),
+                cells.raster_cells()
+            )));
+        }
+        Ok(Self { background, cells, values, width })
+    }
+
+    /// `fill` everywhere but on `cells`, which hold `values` (one per cell).
+    pub fn on_cells(fill: T, cells: &Arc<CellSet>, values: Vec<T>) -> Result<Self, SchemaError> {
+        Self::new(Background::Uniform(fill), cells.clone(), values, 1)
+    }
+
+    /// A dense raster as it is (its own background, on no cells).
+    pub fn dense(raster: Vec<T>, width: usize) -> Self {
+        let raster_cells = raster.len() / width.max(1);
+        Self { background: Background::Shared(Arc::new(raster)), cells: Arc::new(CellSet::empty(raster_cells)), values: Vec::new(), width }
+    }
+
+    /// `dense` on the cells of `cells`, `fill` elsewhere (which `dense` must hold there: the
+    /// error names `column` and the first cell that does not).
+    pub fn compact(dense: &[T], cells: Arc<CellSet>, fill: T, column: &str) -> Result<Self, SchemaError>
+    where
+        T: PartialEq + std::fmt::Debug,
+    {
+        if dense.len() != cells.raster_cells() {
+            return Err(SchemaError::Shape { column: column.to_string(), expected: cells.raster_cells(), got: dense.len() });
+        }
+        if let Some(i) = cells.positions().iter().zip(dense).position(|(&p, &x)| p == CellSet::ABSENT && x != fill) {
+            return Err(SchemaError::Invalid(format!("{column}: cell {i} holds {:?} where {fill:?} is expected", dense[i])));
+        }
+        let values = cells.cells().iter().map(|&c| dense[c as usize]).collect();
+        Ok(Self { background: Background::Uniform(fill), cells, values, width: 1 })
+    }
+
+    /// Values per cell.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// The cells with their own values.
+    pub fn cells(&self) -> &Arc<CellSet> {
+        &self.cells
+    }
+
+    /// The values on the cells, `width` per cell in the set's order.
+    pub fn values(&self) -> &[T] {
+        &self.values
+    }
+
+    /// Length of the dense raster.
+    pub fn len(&self) -> usize {
+        self.width * self.cells.raster_cells()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Value `k` of raster cell `cell` (panics out of range, like indexing the dense raster).
+    pub fn at(&self, cell: usize, k: usize) -> T {
+        match self.cells.position(cell) {
+            Some(p) => self.values[p * self.width + k],
+            None => match &self.background {
+                Background::Uniform(x) => *x,
+                Background::Shared(b) => b[cell * self.width + k],
+            },
+        }
+    }
+
+    /// The value at index `i` of the dense raster.
+    pub fn get(&self, i: usize) -> T {
+        self.at(i / self.width, i % self.width)
+    }
+
+    /// What the raster holds off the cell set.
+    pub fn background(&self) -> &Background<T> {
+        &self.background
+    }
+
+    /// The dense raster.
+    pub fn to_dense(&self) -> Vec<T> {
+        let mut out = match &self.background {
+            Background::Uniform(x) => vec![*x; self.len()],
+            Background::Shared(b) => b.to_vec(),
+        };
+        for (&cell, v) in self.cells.cells().iter().zip(self.values.chunks_exact(self.width)) {
+            let start = cell as usize * self.width;
+            out[start..start + self.width].copy_from_slice(v);
+        }
+        out
+    }
+}
+
+impl<T: Copy + PartialEq> PartialEq for CellValues<T> {
+    fn eq(&self, other: &Self) -> bool {
+        self.width == other.width && self.len() == other.len() && self.to_dense() == other.to_dense()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn set(mask: &[u8]) -> Arc<CellSet> {
+        Arc::new(CellSet::from_mask(&mask.iter().map(|&m| m == 1).collect::<Vec<_>>()))
+    }
+
+    #[test]
+    fn a_cell_set_knows_its_positions() {
+        let s = set(&[0, 1, 1, 0, 1]);
+        assert_eq!(s.cells(), &[1, 2, 4]);
+        assert_eq!((0..6).map(|c| s.position(c)).collect::<Vec<_>>(), [None, Some(0), Some(1), None, Some(2), None]);
+        assert_eq!((s.len(), s.raster_cells()), (3, 5));
+        assert!(CellSet::empty(4).is_empty());
+    }
+
+    #[test]
+    fn compact_and_dense_round_trip() {
+        let dense = vec![9.0, 1.0, 2.0, 9.0, 3.0];
+        let v = CellValues::compact(&dense, set(&[0, 1, 1, 0, 1]), 9.0f32, "x").unwrap();
+        assert_eq!(v.values(), &[1.0, 2.0, 3.0]);
+        assert_eq!(v.to_dense(), dense);
+        assert_eq!((0..5).map(|i| v.get(i)).collect::<Vec<_>>(), dense);
+        assert_eq!(v, CellValues::dense(dense.clone(), 1));
+        let err = CellValues::compact(&dense, set(&[1, 1, 1, 0, 0]), 9.0f32, "x").unwrap_err();
+        assert!(err.to_string().contains("x: cell 4 holds 3.0"), "{err}");
+        assert!(CellValues::compact(&dense, set(&[1, 1]), 9.0f32, "x").is_err());
+    }
+
+    #[test]
+    fn a_shared_background_with_two_values_per_cell() {
+        let background = Arc::new((0..8).map(|x| x as f32).collect::<Vec<f32>>());
+        let v = CellValues::new(Background::Shared(background.clone()), set(&[0, 0, 1, 0]), vec![-1.0, -2.0], 2).unwrap();
+        assert_eq!(v.to_dense(), [0.0, 1.0, 2.0, 3.0, -1.0, -2.0, 6.0, 7.0]);
+        assert_eq!((v.at(2, 1), v.at(3, 0), v.len()), (-2.0, 6.0, 8));
+        assert!(CellValues::new(Background::Shared(background), set(&[0, 1, 1, 0]), vec![-1.0, -2.0], 2).is_err());
+        assert!(CellValues::new(Background::Uniform(0.0), set(&[0, 1]), vec![1.0], 0).is_err());
+    }
+}
