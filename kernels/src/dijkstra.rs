@@ -946,7 +946,7 @@ fn write_outputs_with<const LENGTHS: bool, P: Fn(usize) -> usize>(
         tree.resize(n, 0.0);
     }
     out.settled.clear();
-    out.settled.reserve(order.len());
+    out.settled.resize(order.len(), 0);
     let (g_cells, cell_of, tree) = (&mut g.cells[..], &g.cell_of_padded[..n], &mut tree[..]);
     let Some(mask) = n.checked_sub(1) else { return 0 };
     // Per packed predecessor field: the output code, and (for the lengths) the padded offset
@@ -964,7 +964,7 @@ fn write_outputs_with<const LENGTHS: bool, P: Fn(usize) -> usize>(
     });
     let res_m = g.res_m;
     let mut written = 0usize;
-    for (k, (u, field)) in order.enumerate() {
+    for (k, ((u, field), settled)) in order.zip(out.settled.iter_mut()).enumerate() {
         let (i, field) = (u & mask, field & 15);
         let cell = cell_of[i] as usize;
         let at = (out.position)(cell);
@@ -974,7 +974,7 @@ fn write_outputs_with<const LENGTHS: bool, P: Fn(usize) -> usize>(
             written += 1;
         }
         g_cells[i][0] = f32::INFINITY;
-        out.settled.push(cell as u32);
+        *settled = cell as u32;
         if LENGTHS {
             // The goal (settled first) is the root: length 0, whatever the scratch holds.
             let before = if k == 0 { 0.0 } else { tree[i.wrapping_add(offsets[field]) & mask] };

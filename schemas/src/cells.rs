@@ -49,19 +49,23 @@ impl CellSet {
     }
 
     /// The cells, ascending.
+    #[inline]
     pub fn cells(&self) -> &[u32] {
         &self.cells
     }
 
     /// Per raster cell, its position in [`CellSet::cells`] or [`CellSet::ABSENT`].
+    #[inline]
     pub fn positions(&self) -> &[u32] {
         &self.positions
     }
 
+    #[inline]
     pub fn position(&self, cell: usize) -> Option<usize> {
         self.positions.get(cell).filter(|&&p| p != Self::ABSENT).map(|&p| p as usize)
     }
 
+    #[inline]
     pub fn len(&self) -> usize {
         self.cells.len()
     }
@@ -71,6 +75,7 @@ impl CellSet {
     }
 
     /// Size of the raster the set is a subset of.
+    #[inline]
     pub fn raster_cells(&self) -> usize {
         self.positions.len()
     }
@@ -143,6 +148,7 @@ impl<T: Copy> CellValues<T> {
     }
 
     /// Values per cell.
+    #[inline]
     pub fn width(&self) -> usize {
         self.width
     }
@@ -153,6 +159,7 @@ impl<T: Copy> CellValues<T> {
     }
 
     /// The values on the cells, `width` per cell in the set's order.
+    #[inline]
     pub fn values(&self) -> &[T] {
         &self.values
     }
@@ -167,6 +174,7 @@ impl<T: Copy> CellValues<T> {
     }
 
     /// Value `k` of raster cell `cell` (panics out of range, like indexing the dense raster).
+    #[inline]
     pub fn at(&self, cell: usize, k: usize) -> T {
         match self.cells.position(cell) {
             Some(p) => self.values[p * self.width + k],
@@ -178,6 +186,7 @@ impl<T: Copy> CellValues<T> {
     }
 
     /// The value at index `i` of the dense raster.
+    #[inline]
     pub fn get(&self, i: usize) -> T {
         self.at(i / self.width, i % self.width)
     }

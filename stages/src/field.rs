@@ -112,7 +112,9 @@ impl FieldScratch {
         self.nearest.resize(n, u32::MAX);
         self.dist.resize(n, 0.0);
         self.edt.run(&self.reach, g.rows, g.cols, &mut self.dist, Some(&mut self.nearest));
-        let mut escape = std::mem::take(Arc::make_mut(&mut self.escape));
+        // The previous frame's rows hold the last escape field: a fresh one (reusing the old
+        // buffer only if no row kept it).
+        let mut escape = Arc::get_mut(&mut self.escape).map(std::mem::take).unwrap_or_default();
         self.fill_escape(escape_speed, &mut escape);
         let mut escape_f16 = vec![f16::ZERO; escape.len()];
         escape_f16.convert_from_f32_slice(&escape);
