@@ -70,11 +70,21 @@ impl ResolvedConfig {
         &self.0
     }
 
-    /// The complete resolved config as TOML (what `cofls config` prints).
+    /// The complete resolved config as TOML (what `cofls config` prints). A `field.v_norm` equal
+    /// to `bev.x_max_m` is printed as a comment, so that a copy of the output whose `x_max_m` is
+    /// edited still has v_norm follow it (as a file without the key does).
     pub fn to_toml(&self) -> String {
         let header = "# cofls build configuration: every key with its resolved value.\n\
                       # Copy this file, edit it, and pass it with `cofls build --config FILE`.\n\n";
-        format!("{header}{}", toml::to_string(&self.0).unwrap_or_default())
+        let text = toml::to_string(&self.0).unwrap_or_default();
+        let c = &self.0;
+        let text = if c.field.v_norm == c.bev.x_max_m {
+            let note = format!("# v_norm = {:?} follows bev.x_max_m while this key is absent (set it to pin it)", c.field.v_norm);
+            comment_out(&text, "field", "v_norm", &note)
+        } else {
+            text
+        };
+        format!("{header}{text}")
     }
 
     pub fn to_json(&self) -> serde_json::Value {
@@ -115,6 +125,23 @@ impl Config {
     }
 }
 
+/// `text` with the line of `key` in `[table]` replaced by `note` (unchanged if there is none).
+fn comment_out(text: &str, table: &str, key: &str, note: &str) -> String {
+    let mut in_table = false;
+    let lines = text.lines().map(|line| {
+        if line.starts_with('[') {
+            in_table = line == format!("[{table}]");
+        }
+        let is_key = in_table && line.split_once('=').is_some_and(|(k, _)| k.trim() == key);
+        if is_key {
+            note.to_string()
+        } else {
+            line.to_string()
+        }
+    });
+    lines.map(|l| l + "\n").collect()
+}
+
 /// Reads, parses and resolves a config file; `None` gives the defaults.
 pub fn load_config(path: Option<&Path>) -> Result<ResolvedConfig, PipelineError> {
     let raw = match path {
@@ -140,6 +167,21 @@ mod tests {
             assert!(text.contains(table), "{table} missing from\n{text}");
         }
         assert_eq!(Config::parse_toml(&text).unwrap().resolve().unwrap(), resolved);
+    }
+
+    /// Regression: `cofls config` printed `v_norm = 5.0`, so a copy of its output with only
+    /// `x_max_m` edited kept v_norm at 5 instead of following the raster's extent.
+    #[test]
+    fn printed_v_norm_follows_an_edited_x_max_unless_pinned() {
+        let printed = Config::default().resolve().unwrap().to_toml();
+        assert!(printed.contains("# v_norm = 5.0 follows bev.x_max_m"), "{printed}");
+        let edited = printed.replace("x_max_m = 5.0", "x_max_m = 3.0");
+        assert_ne!(edited, printed);
+        assert_eq!(Config::parse_toml(&edited).unwrap().field.v_norm, 3.0);
+        let pinned = Config::parse_toml("[field]\nv_norm = 4.0\n").unwrap().resolve().unwrap().to_toml();
+        assert!(pinned.contains("\nv_norm = 4.0\n"), "{pinned}");
+        let edited = pinned.replace("x_max_m = 5.0", "x_max_m = 3.0");
+        assert_eq!(Config::parse_toml(&edited).unwrap().field.v_norm, 4.0);
     }
 
     #[test]
