@@ -90,12 +90,20 @@ impl BuildReport {
 type ShardDone = Vec<(Arc<StageShardEntry>, Decision)>;
 
 /// The per-stage config hashes of a config.
-/// Each stage's config hash covers its own section and the write options, which change the
-/// bytes of every file it writes (so a changed `[output]` rewrites them, as a clean build would).
+/// Each stage's config hash covers its own section, the write options and the writer's version,
+/// which change the bytes of every file it writes (so a changed `[output]` or encoding rewrites
+/// them, as a clean build would).
 pub fn config_hashes(config: &ResolvedConfig) -> BTreeMap<&'static str, Digest> {
+    config_hashes_with_writer(config, cofls_schemas::WRITER_VERSION)
+}
+
+fn config_hashes_with_writer(config: &ResolvedConfig, writer: u32) -> BTreeMap<&'static str, Digest> {
     let c = config.get();
     let output = serde_json::to_value(&c.output).unwrap_or(serde_json::Value::Null);
-    STAGES.iter().map(|s| (s.name, config_hash(s.name, &serde_json::json!({"stage": (s.config)(c), "output": output})))).collect()
+    STAGES
+        .iter()
+        .map(|s| (s.name, config_hash(s.name, &serde_json::json!({"stage": (s.config)(c), "output": output, "writer": writer}))))
+        .collect()
 }
 
 /// Prepares a run: the bundle index, the shard plan and the context.
@@ -381,4 +389,22 @@ fn write_outputs(
     let bytes = serde_json::to_vec(&entry).map_err(|e| PipelineError::Build(e.to_string()))?;
     write_atomic(&journal, &bytes)?;
     Ok(entry)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+
+    /// A new writer version changes every stage's key, so that files in the old encoding are
+    /// rewritten rather than reused.
+    #[test]
+    fn the_writer_version_is_in_every_stage_key() {
+        let config = Config::default().resolve().unwrap();
+        let (now, next) = (config_hashes(&config), config_hashes_with_writer(&config, cofls_schemas::WRITER_VERSION + 1));
+        assert_eq!(now.len(), STAGES.len());
+        for (stage, hash) in &now {
+            assert_ne!(Some(hash), next.get(stage), "{stage}");
+        }
+    }
 }
