@@ -51,6 +51,15 @@ pub fn step_is_diagonal(k: usize) -> bool {
     k % 2 == 1
 }
 
+/// Length of move `k` in cells: 1, or sqrt(2) for a diagonal (D_pix's increments).
+fn step_cells(k: usize) -> f32 {
+    if step_is_diagonal(k) {
+        std::f32::consts::SQRT_2
+    } else {
+        1.0
+    }
+}
+
 /// Length of one step in metres: `res_m` or `res_m * sqrt(2)`, rounded to f32.
 fn step_length_m(res_m: f32, diagonal: bool) -> f32 {
     if diagonal {
@@ -234,8 +243,11 @@ struct Prepared {
     /// (and on the unused tail), which makes the relaxation test `nd < dist[v]` fail for them
     /// without a passability test. During a run, settled cells hold their negated distance
     /// (<= 0): the test fails for them too, and a popped entry of a settled cell is recognised by
-    /// the sign. The half cost folds the `* 0.5` of [`edge_weight`] into the table (exact, see
-    /// [`Prepared::half_costs_exact`]).
+    /// the sign. The half cost folds the `* 0.5` of [`edge_weight`] into the table:
+    /// `step * (cost_u / 2 + cost_v / 2)` equals `step * ((cost_u + cost_v) * 0.5)` bit for bit
+    /// while `cost_u + cost_v` does not overflow (halving is exact for normal numbers, as costs
+    /// are at least 1, and rounding commutes with scaling by a power of two), which the bucket
+    /// path's cost ratio bound guarantees (see `bucket_plan`); the heap path doubles them back.
     cells: Vec<[f32; 2]>,
     /// Padded index -> grid index (`u32::MAX` on the border); same length as `cells`.
     cell_of_padded: Vec<u32>,
@@ -251,13 +263,6 @@ struct Prepared {
 impl Prepared {
     fn padded_index(&self, cell: usize) -> usize {
         (cell / self.cols + 1) * self.padded_cols + cell % self.cols + 1
-    }
-
-    /// `step * (cost_u / 2 + cost_v / 2)` equals [`edge_weight`]'s `step * ((cost_u + cost_v) * 0.5)`
-    /// bit for bit as long as `cost_u + cost_v` does not overflow: halving is exact for normal
-    /// numbers (costs are >= 1), and rounding commutes with scaling by a power of two.
-    fn half_costs_exact(&self) -> bool {
-        self.max_cost <= f32::MAX / 2.0
     }
 
     /// Rebuild the layout (border included) only when the shape changes.
@@ -747,9 +752,6 @@ impl GridDijkstra {
         if self.force_heap {
             return None;
         }
-        if !self.grid.half_costs_exact() {
-            return None;
-        }
         let res_m = self.grid.res_m;
         // Every edge weight is >= min_weight and <= max_weight: edge_weight is monotone in the
         // costs and the diagonal step is never shorter than the straight one, even rounded; 1
@@ -757,6 +759,8 @@ impl GridDijkstra {
         let min_weight = f64::from(edge_weight(res_m, false, 1.0, 1.0));
         let max_weight = f64::from(edge_weight(res_m, true, self.grid.max_cost, self.grid.max_cost));
         let inv_width = WIDTH_SHRINK / min_weight;
+        // The span bound also keeps costs far below f32::MAX / 2, where the half costs of the
+        // hot loop are exact (a larger cost makes max_weight huge or infinite).
         let span = (max_weight * inv_width).ceil();
         if !(span.is_finite() && span + 2.0 <= MAX_BUCKETS as f64) {
             return None;
@@ -953,15 +957,7 @@ fn write_outputs_with<const LENGTHS: bool, P: Fn(usize) -> usize>(
     // of the predecessor and the step length in cells (0 and 0 for the goal's field).
     let codes: [u8; 16] = std::array::from_fn(|f| if f as u32 == PACKED_NONE { PRED_NONE } else { f as u8 });
     let offsets: [usize; 16] = std::array::from_fn(|f| if f < 8 { move_offset(f, g.padded_cols) } else { 0 });
-    let steps: [f32; 16] = std::array::from_fn(|f| {
-        if f >= 8 {
-            0.0
-        } else if step_is_diagonal(f) {
-            std::f32::consts::SQRT_2
-        } else {
-            1.0
-        }
-    });
+    let steps: [f32; 16] = std::array::from_fn(|f| if f < 8 { step_cells(f) } else { 0.0 });
     let res_m = g.res_m;
     let mut written = 0usize;
     for (k, ((u, field), settled)) in order.zip(out.settled.iter_mut()).enumerate() {
@@ -1004,7 +1000,7 @@ pub fn tree_path_lengths(pred: &[u8], settled: &[u32], rows: usize, cols: usize,
     out.fill(f32::INFINITY);
     // Per code (the low 3 bits): index offset of the predecessor and step length.
     let offsets = STEPS.map(|(dr, dc)| isize::from(dr) * cols as isize + isize::from(dc));
-    let steps: [f32; 8] = std::array::from_fn(|k| if step_is_diagonal(k) { std::f32::consts::SQRT_2 } else { 1.0 });
+    let steps: [f32; 8] = std::array::from_fn(step_cells);
     for &cell in settled {
         let i = cell as usize;
         let Some(&code) = pred.get(i) else { continue };
@@ -1277,6 +1273,12 @@ mod tests {
         }
         check_case(&mut dijkstra, &case);
         assert_eq!(dijkstra.heap_runs, 2, "both runs of check_case take the heap path");
+        // Costs whose sums overflow f32 (edges of infinite weight): the heap path too.
+        for c in case.cost.iter_mut().step_by(7) {
+            *c = f32::MAX;
+        }
+        check_case(&mut dijkstra, &case);
+        assert_eq!(dijkstra.heap_runs, 4);
     }
 
     /// Regression: at distances where `fl(d + w)` rounds back into d's bucket, an improvement

@@ -52,9 +52,9 @@ trait Dist: Copy + Default + Ord + std::fmt::Debug {
     fn wrapping_add(self, other: Self) -> Self;
     fn wrapping_sub(self, other: Self) -> Self;
     /// Dominance flags of a row (see [`RowPass::drop_dominated`]) from the squared heights padded by
-    /// `G_PAD` `FAR` columns on each side, into `out` (one 0/1 byte per column); false when the
-    /// type has no filter (then `out` is untouched).
-    fn dominance_flags(heights: &[u16], rows: usize, out: &mut [u8]) -> bool;
+    /// `G_PAD` `FAR` columns on each side, into `out` (one 0/1 byte per column). Called only for
+    /// types with the filter ([`Dist::DOMINANCE`]).
+    fn dominance_flags(heights: &[u16], rows: usize, out: &mut [u8]);
     /// `self^2` for the dominance filter, `u16::MAX` for `FAR` (only meaningful for bytes).
     fn height16(self) -> u16;
 }
@@ -80,7 +80,7 @@ macro_rules! dist_impl {
             fn wrapping_sub(self, other: Self) -> Self {
                 <$t>::wrapping_sub(self, other)
             }
-            fn dominance_flags(heights: &[u16], rows: usize, out: &mut [u8]) -> bool {
+            fn dominance_flags(heights: &[u16], rows: usize, out: &mut [u8]) {
                 $dominance_flags(heights, rows, out)
             }
             fn height16(self) -> u16 {
@@ -105,9 +105,9 @@ dist_impl!(u8, u8::MAX, true, |heights: &[u16], rows: usize, out: &mut [u8]| {
     }
 });
 // Rows < 2^15: signed 16-bit lanes (SSE2 has a signed, not an unsigned, 16-bit min).
-dist_impl!(i16, i16::MAX, false, |_: &[u16], _: usize, _: &mut [u8]| false);
+dist_impl!(i16, i16::MAX, false, |_: &[u16], _: usize, _: &mut [u8]| {});
 // Otherwise (rows < 2^29).
-dist_impl!(i32, i32::MAX, false, |_: &[u16], _: usize, _: &mut [u8]| false);
+dist_impl!(i32, i32::MAX, false, |_: &[u16], _: usize, _: &mut [u8]| {});
 
 /// Dominance flags for byte distances from their squares (padded like `g`, see
 /// [`Dist::height16`]: exact, `254^2 < 2^16`, and `u16::MAX` for a `FAR` column, one without
@@ -120,7 +120,7 @@ dist_impl!(i32, i32::MAX, false, |_: &[u16], _: usize, _: &mut [u8]| false);
 /// rows or more), and a saturated left side (which includes every `FAR` neighbour) exceeds any
 /// unsaturated right side; otherwise both sides are exact.
 #[inline(never)]
-fn dominance_flags_u8<const SATURATING: bool>(heights: &[u16], out: &mut [u8]) -> bool {
+fn dominance_flags_u8<const SATURATING: bool>(heights: &[u16], out: &mut [u8]) {
     let n = out.len();
     let h = &heights[..n + 2 * G_PAD];
     let at = |offset: usize| &h[offset..offset + n];
@@ -138,7 +138,6 @@ fn dominance_flags_u8<const SATURATING: bool>(heights: &[u16], out: &mut [u8]) -
         let d13 = flag(a1.saturating_add(a1).saturating_add(a1).saturating_add(b3).saturating_add(12), four);
         *o = u8::from(d11 | d21 | d12 | d31 | d13);
     }
-    true
 }
 
 /// Grids with a side of this many cells or more are rejected: with it the `i32` sentinels stay
@@ -519,36 +518,46 @@ fn run_passes<D: Dist, const WIDE: bool>(
             p.drop_dominated::<D>(rows);
         }
         let len = p.build_envelope::<D, WIDE>(&v.g, cols);
-        let envelope = &p.envelope[..=len];
         // Where the writer's blocks may go: on into the next rows, or the scratch row at the end.
         let direct = WIDE || span.end + BLOCK <= cells;
         let out_end = if WIDE { span.end } else { span.end + BLOCK };
         match nearest.as_deref_mut() {
-            Some(n) => {
-                if direct {
-                    write_row::<D, true, WIDE>(envelope, &v.site_row, &mut dist[span.start..out_end], &mut n[span.start..out_end]);
-                } else {
-                    let (mut row_dist, mut row_nearest) = (std::mem::take(&mut p.row_dist), std::mem::take(&mut p.row_nearest));
-                    write_row::<D, true, WIDE>(envelope, &v.site_row, &mut row_dist, &mut row_nearest);
-                    dist[span.clone()].copy_from_slice(&row_dist[..cols]);
-                    n[span.clone()].copy_from_slice(&row_nearest[..cols]);
-                    (p.row_dist, p.row_nearest) = (row_dist, row_nearest);
-                }
-                p.fill_interiors::<true>(r, &mut dist[span.clone()], &mut n[span]);
-            }
-            None => {
-                if direct {
-                    write_row::<D, false, WIDE>(envelope, &v.site_row, &mut dist[span.start..out_end], &mut []);
-                } else {
-                    let mut row_dist = std::mem::take(&mut p.row_dist);
-                    write_row::<D, false, WIDE>(envelope, &v.site_row, &mut row_dist, &mut []);
-                    dist[span.clone()].copy_from_slice(&row_dist[..cols]);
-                    p.row_dist = row_dist;
-                }
-                p.fill_interiors::<false>(r, &mut dist[span], &mut []);
-            }
+            Some(n) => emit_row::<D, true, WIDE>(p, len, &v.site_row, span, direct, out_end, dist, n),
+            None => emit_row::<D, false, WIDE>(p, len, &v.site_row, span, direct, out_end, dist, &mut []),
         }
     }
+}
+
+/// The distances (and with `NEAREST` the nearest sites) of the row at `span` from the first
+/// `len + 1` entries of the envelope: written in place up to `out_end` when `direct` (the blocks
+/// may run into the next rows, written afterwards), else through the scratch row; then the run
+/// interiors.
+#[allow(clippy::too_many_arguments)]
+fn emit_row<D: Dist, const NEAREST: bool, const WIDE: bool>(
+    p: &mut RowPass,
+    len: usize,
+    site_row: &[D],
+    span: std::ops::Range<usize>,
+    direct: bool,
+    out_end: usize,
+    dist: &mut [f32],
+    nearest: &mut [u32],
+) {
+    let (cols, r) = (span.len(), span.start / span.len().max(1));
+    let envelope = &p.envelope[..=len];
+    if direct {
+        let n_out = if NEAREST { &mut nearest[span.start..out_end] } else { &mut [] };
+        write_row::<D, NEAREST, WIDE>(envelope, site_row, &mut dist[span.start..out_end], n_out);
+    } else {
+        let n_out = if NEAREST { &mut p.row_nearest[..] } else { &mut [] };
+        write_row::<D, NEAREST, WIDE>(envelope, site_row, &mut p.row_dist, n_out);
+        dist[span.clone()].copy_from_slice(&p.row_dist[..cols]);
+        if NEAREST {
+            nearest[span.clone()].copy_from_slice(&p.row_nearest[..cols]);
+        }
+    }
+    let n_row = if NEAREST { &mut nearest[span.clone()] } else { &mut [] };
+    p.fill_interiors::<NEAREST>(r, &mut dist[span], n_row);
 }
 
 impl RowPass {
@@ -583,11 +592,10 @@ impl RowPass {
     /// the owner of a column never is one). It saves envelope candidates and most pops, whose
     /// branches mispredict. See [`dominance_flags_u8`].
     fn drop_dominated<D: Dist>(&mut self, rows: usize) {
-        if D::dominance_flags(&self.heights16, rows, &mut self.dominated) {
-            pack_bits(&self.dominated, &mut self.dominated_bits);
-            for (c, &b) in self.candidates.iter_mut().zip(&self.dominated_bits) {
-                *c &= !b;
-            }
+        D::dominance_flags(&self.heights16, rows, &mut self.dominated);
+        pack_bits(&self.dominated, &mut self.dominated_bits);
+        for (c, &b) in self.candidates.iter_mut().zip(&self.dominated_bits) {
+            *c &= !b;
         }
     }
 
