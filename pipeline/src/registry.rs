@@ -44,14 +44,14 @@ impl<T: Table + Send + Sync> EncodeRows for Vec<T> {
 }
 
 /// One output table of a (stage, shard).
-pub struct TableBatch {
+pub struct TableRows {
     pub table: String,
     pub rows: Arc<dyn EncodeRows>,
 }
 
 #[derive(Default)]
 pub struct StageOutput {
-    pub tables: Vec<TableBatch>,
+    pub tables: Vec<TableRows>,
     pub counts: BTreeMap<String, u64>,
 }
 
@@ -135,8 +135,8 @@ pub fn stage_def(name: &str) -> Option<&'static StageDef> {
     STAGES.iter().find(|s| s.name == name)
 }
 
-fn output<T: Table + Send + Sync + 'static>(table: &str, rows: &Arc<Vec<T>>) -> TableBatch {
-    TableBatch { table: table.to_string(), rows: rows.clone() }
+fn output<T: Table + Send + Sync + 'static>(table: &str, rows: Arc<Vec<T>>) -> TableRows {
+    TableRows { table: table.to_string(), rows }
 }
 
 fn count_rejects(counts: &mut BTreeMap<String, u64>, rejects: &[RejectRow]) {
@@ -251,7 +251,7 @@ fn run_ingest(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
     }
     count_rejects(&mut counts, &rejects);
     let (episodes, frames) = (Arc::new(episodes), Arc::new(frames));
-    let tables = vec![output("episodes", &episodes), output("frames", &frames), output("rejects/ingest", &Arc::new(rejects))];
+    let tables = vec![output("episodes", episodes.clone()), output("frames", frames.clone()), output("rejects/ingest", Arc::new(rejects))];
     work.data.episodes = Some(episodes);
     work.data.frames = Some(frames);
     work.data.obs = Some(Arc::new(obs));
@@ -298,7 +298,7 @@ fn run_expand(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
     }
     count_rejects(&mut counts, &rejects);
     let slots = Arc::new(slots);
-    let tables = vec![output("slots", &slots), output("rejects/expand", &Arc::new(rejects))];
+    let tables = vec![output("slots", slots.clone()), output("rejects/expand", Arc::new(rejects))];
     work.data.slots = Some(slots);
     Ok(StageOutput { tables, counts })
 }
@@ -331,7 +331,7 @@ fn run_bev(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
     counts.insert("bev_frames".to_string(), bevs.len() as u64);
     count_rejects(&mut counts, &rejects);
     let bevs = Arc::new(bevs);
-    let tables = vec![output("bev", &bevs), output("rejects/bev", &Arc::new(rejects))];
+    let tables = vec![output("bev", bevs.clone()), output("rejects/bev", Arc::new(rejects))];
     work.data.bev = Some(bevs);
     Ok(StageOutput { tables, counts })
 }
@@ -389,7 +389,7 @@ fn run_geodesic(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> 
     }
     count_rejects(&mut counts, &rejects);
     let geo = Arc::new(geo);
-    let tables = vec![output("geodesic", &geo), output("rejects/geodesic", &Arc::new(rejects))];
+    let tables = vec![output("geodesic", geo.clone()), output("rejects/geodesic", Arc::new(rejects))];
     work.data.geodesic = Some(geo);
     Ok(StageOutput { tables, counts })
 }
@@ -409,7 +409,7 @@ fn run_field(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
         .collect::<Result<_, _>>()
         .map_err(|e| PipelineError::Table { table: "fields".to_string(), shard: w.shard.index, message: e.to_string() })?;
     let counts = BTreeMap::from([("fields".to_string(), fields.len() as u64)]);
-    Ok(StageOutput { tables: vec![output("fields", &Arc::new(fields))], counts })
+    Ok(StageOutput { tables: vec![output("fields", Arc::new(fields))], counts })
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -445,5 +445,5 @@ fn run_targets(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
             *counts.entry("targets_not_eligible".to_string()).or_default() += 1;
         }
     }
-    Ok(StageOutput { tables: vec![output("targets", &Arc::new(targets))], counts })
+    Ok(StageOutput { tables: vec![output("targets", Arc::new(targets))], counts })
 }
