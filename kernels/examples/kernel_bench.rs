@@ -61,6 +61,9 @@ struct Frame {
     cost: Vec<f32>,
     goals: Vec<usize>,
     agent: usize,
+    /// Per goal, the position of each cell in the goal's component (`u32::MAX` off it) and the
+    /// component's size: the output set of `run_from_onto`, as the geodesic stage passes it.
+    goal_sets: Vec<(Vec<u32>, usize)>,
     /// Outputs of one Dijkstra run per goal, for `tree_path_lengths`.
     preds: Vec<Vec<u8>>,
     settled: Vec<Vec<u32>>,
@@ -132,7 +135,27 @@ fn make_frame(rows: usize, cols: usize, res_m: f32, seed: u64, edt: &mut Edt, di
         preds.push(pred);
         settled_all.push(settled);
     }
-    Frame { eff, not_eff, cost, goals, agent, preds, settled: settled_all, holes }
+    let goal_sets = goals.iter().map(|&goal| component_positions(&eff, rows, cols, goal)).collect();
+    Frame { eff, not_eff, cost, goals, agent, goal_sets, preds, settled: settled_all, holes }
+}
+
+/// The positions of the cells of `start`'s component in row-major order, and its size.
+fn component_positions(passable: &[bool], rows: usize, cols: usize, start: usize) -> (Vec<u32>, usize) {
+    let mut inside = vec![false; passable.len()];
+    reachable_from(passable, rows, cols, start, &mut inside);
+    let mut len = 0u32;
+    let positions = inside
+        .iter()
+        .map(|&i| {
+            len += u32::from(i);
+            if i {
+                len - 1
+            } else {
+                u32::MAX
+            }
+        })
+        .collect();
+    (positions, len as usize)
 }
 
 fn make_size(rows: usize, cols: usize, res_m: f32) -> Size {
@@ -152,8 +175,9 @@ enum Kernel {
     EdtObsNearest,
     /// `GridDijkstra::run` per goal (validation and padded copy of the grid every time).
     DijkstraRun,
-    /// The product's pattern: `GridDijkstra::prepare` once per frame, `run_from_into` (with the
-    /// path lengths) per goal (the per-run figures include a quarter of the prepare).
+    /// The product's pattern: `GridDijkstra::prepare` once per frame, `run_from_onto` (with the
+    /// path lengths, onto the goal's component) per goal (the per-run figures include a quarter
+    /// of the prepare).
     DijkstraFrame,
     TreePathLengths,
     ReachableFrom,
@@ -230,8 +254,9 @@ fn batch(kernel: Kernel, size: &Size, s: &mut Scratch) -> Work {
             }
             Kernel::DijkstraFrame => {
                 black_box(&s.dijkstra.prepare(&f.eff, &f.cost, rows, cols, size.res_m));
-                for &goal in &f.goals {
-                    black_box(&s.dijkstra.run_from_into(goal, &mut s.dist, &mut s.pred, &mut s.path_m, &mut s.settled));
+                for (&goal, (positions, set_len)) in f.goals.iter().zip(&f.goal_sets) {
+                    let (dist, pred, path_m) = (&mut s.dist, &mut s.pred, &mut s.path_m);
+                    black_box(&s.dijkstra.run_from_onto(goal, positions, *set_len, dist, pred, path_m, &mut s.settled));
                     work.calls += 1;
                     work.settled += s.settled.len();
                 }

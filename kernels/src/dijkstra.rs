@@ -500,8 +500,8 @@ struct Pending {
 /// (minimum over rounds that each cycle through 8 sector maps of the product's shape, ~25 %
 /// passable, the geodesic stage's cost map, 4 random goals each) and callgrind instructions.
 /// Per settled cell, per-run setup included, `prepare` once per 4 goals with `run_from` (the
-/// product's pattern when measured; `kernel_bench` now times `run_from_into`, which adds the path
-/// lengths and fresh-vector sizing) / [`GridDijkstra::run`] every time:
+/// product's pattern when measured; `kernel_bench` now times `run_from_onto`, which adds the path
+/// lengths and fresh outputs on the goal's component) / [`GridDijkstra::run`] every time:
 /// - 51x101 (~1210 settled cells per run): 17.9 / 19.3 ns, 267 / 298 instructions (the previous
 ///   kernel, same session: 33.9 ns, 276 instructions);
 /// - 101x201 (~4670 settled cells): 18.2 / 19.9 ns, 264 / 295 instructions (before: 34.4 ns,
