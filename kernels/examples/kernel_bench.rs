@@ -4,7 +4,7 @@
 //! from the middle of row 0, radius K = rows - 1 cells, as the bev stage builds it) with a few
 //! random rectangular obstacles (sides K/8..K/3), about 25 % of the grid passable; the cost map is the geodesic stage's
 //! `1 + 10 * max(0, 0.5 - d_free_m)` from the EDT of the non-free cells; Dijkstra goals are random
-//! free cells. Two shapes: 51x101 (res 0.1 m) and 101x201 (res 0.05 m).
+//! cells of the agent's component (as the geodesic stage's goals are). Two shapes: 51x101 (res 0.1 m) and 101x201 (res 0.05 m).
 //!
 //! Each timed round runs a kernel once on each of 8 different inputs (so that the branch
 //! predictor cannot learn one input), and the per-call time is the round's time divided by its
@@ -61,9 +61,8 @@ struct Frame {
     cost: Vec<f32>,
     goals: Vec<usize>,
     agent: usize,
-    /// Per goal, the position of each cell in the goal's component (`u32::MAX` off it) and the
-    /// component's size: the output set of `run_from_onto`, as the geodesic stage passes it.
-    goal_sets: Vec<(Vec<u32>, usize)>,
+    /// The agent's component: the output set of `run_onto`, as the geodesic stage prepares it.
+    agent_set: Vec<bool>,
     /// Outputs of one Dijkstra run per goal, for `tree_path_lengths`.
     preds: Vec<Vec<u8>>,
     settled: Vec<Vec<u32>>,
@@ -122,9 +121,12 @@ fn make_frame(rows: usize, cols: usize, res_m: f32, seed: u64, edt: &mut Edt, di
     let (rho, lambda) = (0.5f32, 10.0f32);
     let cost: Vec<f32> = d_free.iter().map(|&d| 1.0 + lambda * (rho - d * res_m).max(0.0)).collect();
     let free: Vec<usize> = (0..cells).filter(|&i| eff[i]).collect();
-    let goals: Vec<usize> = (0..GOALS_PER_MASK).map(|_| free[rng.below(free.len())]).collect();
-    // The agent cell, or the free cell nearest to it.
+    // The agent cell, or the free cell nearest to it; goals are cells of its component.
     let agent = free.iter().copied().min_by_key(|&i| ((i / cols) * (i / cols) + (i % cols).abs_diff(k).pow(2), i)).unwrap_or(k);
+    let mut agent_set = vec![false; cells];
+    reachable_from(&eff, rows, cols, agent, &mut agent_set);
+    let component: Vec<usize> = (0..cells).filter(|&i| agent_set[i]).collect();
+    let goals: Vec<usize> = (0..GOALS_PER_MASK).map(|_| component[rng.below(component.len())]).collect();
     let mut preds = Vec::new();
     let mut settled_all = Vec::new();
     for &goal in &goals {
@@ -135,27 +137,7 @@ fn make_frame(rows: usize, cols: usize, res_m: f32, seed: u64, edt: &mut Edt, di
         preds.push(pred);
         settled_all.push(settled);
     }
-    let goal_sets = goals.iter().map(|&goal| component_positions(&eff, rows, cols, goal)).collect();
-    Frame { eff, not_eff, cost, goals, agent, goal_sets, preds, settled: settled_all, holes }
-}
-
-/// The positions of the cells of `start`'s component in row-major order, and its size.
-fn component_positions(passable: &[bool], rows: usize, cols: usize, start: usize) -> (Vec<u32>, usize) {
-    let mut inside = vec![false; passable.len()];
-    reachable_from(passable, rows, cols, start, &mut inside);
-    let mut len = 0u32;
-    let positions = inside
-        .iter()
-        .map(|&i| {
-            len += u32::from(i);
-            if i {
-                len - 1
-            } else {
-                u32::MAX
-            }
-        })
-        .collect();
-    (positions, len as usize)
+    Frame { eff, not_eff, cost, goals, agent, agent_set, preds, settled: settled_all, holes }
 }
 
 fn make_size(rows: usize, cols: usize, res_m: f32) -> Size {
@@ -175,9 +157,9 @@ enum Kernel {
     EdtObsNearest,
     /// `GridDijkstra::run` per goal (validation and padded copy of the grid every time).
     DijkstraRun,
-    /// The product's pattern: `GridDijkstra::prepare` once per frame, `run_from_onto` (with the
-    /// path lengths, onto the goal's component) per goal (the per-run figures include a quarter
-    /// of the prepare).
+    /// The product's pattern: `GridDijkstra::prepare_onto` once per frame (the agent's
+    /// component), `run_onto` (with the path lengths) per goal (the per-run figures include a
+    /// quarter of the prepare).
     DijkstraFrame,
     TreePathLengths,
     ReachableFrom,
@@ -253,12 +235,11 @@ fn batch(kernel: Kernel, size: &Size, s: &mut Scratch) -> Work {
                 }
             }
             Kernel::DijkstraFrame => {
-                black_box(&s.dijkstra.prepare(&f.eff, &f.cost, rows, cols, size.res_m));
-                for (&goal, (positions, set_len)) in f.goals.iter().zip(&f.goal_sets) {
-                    let (dist, pred, path_m) = (&mut s.dist, &mut s.pred, &mut s.path_m);
-                    black_box(&s.dijkstra.run_from_onto(goal, positions, *set_len, dist, pred, path_m, &mut s.settled));
+                black_box(&s.dijkstra.prepare_onto(&f.eff, &f.cost, rows, cols, size.res_m, &f.agent_set));
+                for (&goal, settled) in f.goals.iter().zip(&f.settled) {
+                    black_box(&s.dijkstra.run_onto(goal, &mut s.dist, &mut s.pred, &mut s.path_m));
                     work.calls += 1;
-                    work.settled += s.settled.len();
+                    work.settled += settled.len();
                 }
             }
             Kernel::TreePathLengths => {

@@ -6,8 +6,8 @@
 //! next cell toward the goal, [`PRED_NONE`] at the goal and at unreachable cells) and `settled`
 //! (reachable cells in settle order, goal first); [`GridDijkstra::run_from_into`] adds the length
 //! in metres of each cell's predecessor chain (as [`tree_path_lengths`] times `res_m`), and
-//! [`GridDijkstra::run_from_onto`] writes the same outputs indexed by a set of cells instead of
-//! the grid.
+//! [`GridDijkstra::run_onto`] writes the same outputs indexed by a set of cells (prepared once
+//! per grid by [`GridDijkstra::prepare_onto`]) instead of the grid.
 //!
 //! Invariants:
 //! - The graph: every in-grid passable neighbour among the 8 is an edge (no corner-cutting rule),
@@ -115,7 +115,7 @@ pub enum DijkstraError {
     },
     /// [`GridDijkstra::run_from`] without a successful [`GridDijkstra::prepare`].
     NotPrepared,
-    /// [`GridDijkstra::run_from_onto`]: the goal reaches this many cells off the output set.
+    /// [`GridDijkstra::run_onto`]: the goal reaches this many cells off the output set.
     OffTheSet {
         cells: usize,
     },
@@ -251,6 +251,11 @@ struct Prepared {
     cells: Vec<[f32; 2]>,
     /// Padded index -> grid index (`u32::MAX` on the border); same length as `cells`.
     cell_of_padded: Vec<u32>,
+    /// Padded index -> position in the output set of [`GridDijkstra::prepare_onto`]
+    /// (`u32::MAX` off it, and on the border); same length as `cells` when `set_len` is some.
+    set_of_padded: Vec<u32>,
+    /// Size of the output set, if one is prepared.
+    set_len: Option<usize>,
     /// Step length of each move for `res_m`.
     step_m: [f32; 8],
     res_m: f32,
@@ -612,8 +617,43 @@ impl GridDijkstra {
         if !(res_m > 0.0 && res_m.is_finite()) {
             return Err(DijkstraError::InvalidResolution { res_m });
         }
+        self.grid.set_len = None;
         self.grid.ensure_layout(rows, cols);
         self.grid.load(passable, cost, res_m)
+    }
+
+    /// [`GridDijkstra::prepare`] plus the output set of [`GridDijkstra::run_onto`]: the cells
+    /// where `in_set` is true, whose outputs are stored in row-major order (the k-th such cell's
+    /// at index k). Errors: those of `prepare`, an `in_set` of the wrong length.
+    pub fn prepare_onto(
+        &mut self,
+        passable: &[bool],
+        cost: &[f32],
+        rows: usize,
+        cols: usize,
+        res_m: f32,
+        in_set: &[bool],
+    ) -> Result<(), DijkstraError> {
+        self.prepare(passable, cost, rows, cols, res_m)?;
+        let g = &mut self.grid;
+        if in_set.len() != rows * cols {
+            g.valid = false;
+            return Err(DijkstraError::LengthMismatch { cells: rows * cols });
+        }
+        if g.set_of_padded.len() != g.cells.len() {
+            g.set_of_padded.clear();
+            g.set_of_padded.resize(g.cells.len(), u32::MAX);
+        }
+        let mut next = 0u32;
+        for r in 0..rows {
+            let start = (r + 1) * g.padded_cols + 1;
+            for (p, &inside) in g.set_of_padded[start..start + cols].iter_mut().zip(&in_set[r * cols..(r + 1) * cols]) {
+                *p = if inside { next } else { u32::MAX };
+                next += u32::from(inside);
+            }
+        }
+        g.set_len = Some(next as usize);
+        Ok(())
     }
 
     /// Shortest paths from `goal` over the grid of the last successful
@@ -628,7 +668,7 @@ impl GridDijkstra {
         let goal_p = self.check_goal(goal)?;
         dist.fill(f32::INFINITY);
         pred.fill(PRED_NONE);
-        self.solve(goal_p, |cell| cell, dist, pred, None, settled);
+        self.solve(goal_p, OutputIndex::Grid, dist, pred, None, Some(settled));
         Ok(())
     }
 
@@ -649,36 +689,22 @@ impl GridDijkstra {
         let goal_p = self.check_goal(goal)?;
         let cells = self.grid.rows * self.grid.cols;
         fresh_outputs(cells, dist, pred, path_m);
-        self.solve(goal_p, |cell| cell, dist, pred, Some(path_m), settled);
+        self.solve(goal_p, OutputIndex::Grid, dist, pred, Some(path_m), Some(settled));
         Ok(())
     }
 
-    /// [`GridDijkstra::run_from_into`] with outputs held by a set of cells: the outputs of grid
-    /// cell `c` are at index `positions[c]` (`positions` has one entry per grid cell, `u32::MAX`
-    /// for cells off the set), and the vectors are sized to `set_len`, the set's size (entries of
-    /// set cells the goal does not reach hold +inf and [`PRED_NONE`]). Errors: those of
-    /// `run_from_into` and wrong lengths (outputs untouched), and [`DijkstraError::OffTheSet`]
-    /// when the goal reaches cells off the set (outputs then hold the set's cells).
-    #[allow(clippy::too_many_arguments)]
-    pub fn run_from_onto(
-        &mut self,
-        goal: usize,
-        positions: &[u32],
-        set_len: usize,
-        dist: &mut Vec<f32>,
-        pred: &mut Vec<u8>,
-        path_m: &mut Vec<f32>,
-        settled: &mut Vec<u32>,
-    ) -> Result<(), DijkstraError> {
+    /// [`GridDijkstra::run_from_into`] onto the output set of the last successful
+    /// [`GridDijkstra::prepare_onto`]: the vectors are cleared and sized to the set, and hold the
+    /// outputs of each set cell at its position (+inf and [`PRED_NONE`] for set cells the goal
+    /// does not reach); there is no settle order. Errors: those of `run_from_into`, no prepared
+    /// set (`NotPrepared`; outputs untouched), and [`DijkstraError::OffTheSet`] when the goal
+    /// reaches cells off the set (the outputs then hold the set's cells).
+    pub fn run_onto(&mut self, goal: usize, dist: &mut Vec<f32>, pred: &mut Vec<u8>, path_m: &mut Vec<f32>) -> Result<(), DijkstraError> {
         let goal_p = self.check_goal(goal)?;
-        let cells = self.grid.rows * self.grid.cols;
-        if positions.len() != cells {
-            return Err(DijkstraError::LengthMismatch { cells });
-        }
+        let set_len = self.grid.set_len.ok_or(DijkstraError::NotPrepared)?;
         fresh_outputs(set_len, dist, pred, path_m);
-        let position = |cell: usize| positions.get(cell).map_or(usize::MAX, |&p| p as usize);
-        let written = self.solve(goal_p, position, dist, pred, Some(path_m), settled);
-        match settled.len() - written {
+        let (written, settled) = self.solve(goal_p, OutputIndex::Set, dist, pred, Some(path_m), None);
+        match settled - written {
             0 => Ok(()),
             off => Err(DijkstraError::OffTheSet { cells: off }),
         }
@@ -701,17 +727,18 @@ impl GridDijkstra {
     }
 
     /// The run from a checked goal into outputs that hold +inf and [`PRED_NONE`] (and +inf in
-    /// `path_m`, when given), cell `c`'s at index `position(c)`; returns the number of settled
-    /// cells written (those whose index is in range).
+    /// `path_m`, when given), indexed by `index`, with the settled grid cells into `settled` when
+    /// given; returns the numbers of settled cells written (those with an index in range) and
+    /// of settled cells.
     fn solve(
         &mut self,
         goal_p: usize,
-        position: impl Fn(usize) -> usize,
+        index: OutputIndex,
         dist: &mut [f32],
         pred: &mut [u8],
         path_m: Option<&mut [f32]>,
-        settled: &mut Vec<u32>,
-    ) -> usize {
+        settled: Option<&mut Vec<u32>>,
+    ) -> (usize, usize) {
         if self.visited.len() < self.grid.open_cells {
             self.visited.resize(self.grid.open_cells, 0);
         }
@@ -719,7 +746,7 @@ impl GridDijkstra {
             Some(plan) => self.run_buckets(goal_p, &plan),
             None => None,
         };
-        let mut out = Outputs { position, dist, pred, path_m, settled };
+        let mut out = Outputs { index, dist, pred, path_m, settled };
         let unpack = |visit: Packed| ((visit & CELL_MASK) as usize, (visit >> CELL_BITS) as usize & 15);
         match visited {
             Some(visited) => {
@@ -901,14 +928,23 @@ impl GridDijkstra {
     }
 }
 
-/// Outputs of a run: cell `c`'s at index `position(c)` of `dist`, `pred` and `path_m` (skipped
-/// when out of range), and the settled cells in settle order.
-struct Outputs<'a, P> {
-    position: P,
+/// Which index the outputs of a run use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum OutputIndex {
+    /// The grid cell.
+    Grid,
+    /// The position in the prepared output set.
+    Set,
+}
+
+/// Outputs of a run: each settled cell's at its [`OutputIndex`] in `dist`, `pred` and `path_m`
+/// (skipped when out of range), and the settled grid cells in settle order into `settled`.
+struct Outputs<'a> {
+    index: OutputIndex,
     dist: &'a mut [f32],
     pred: &'a mut [u8],
     path_m: Option<&'a mut [f32]>,
-    settled: &'a mut Vec<u32>,
+    settled: Option<&'a mut Vec<u32>>,
 }
 
 /// Clears and sizes fresh outputs of `len` entries: +inf, [`PRED_NONE`], +inf.
@@ -924,33 +960,44 @@ fn fresh_outputs(len: usize, dist: &mut Vec<f32>, pred: &mut Vec<u8>, path_m: &m
 /// The outputs from the settled cells, given as (padded cell, predecessor field) in settle
 /// order; also puts the settled cells back to +inf (no other cell was touched). With `path_m`,
 /// the tree path lengths too, from those of the predecessors (settled earlier), kept unscaled in
-/// padded layout in `tree`. Returns the number of settled cells whose outputs were written.
-fn write_outputs<P: Fn(usize) -> usize>(
+/// padded layout in `tree`. Returns the numbers of settled cells written and of settled cells.
+fn write_outputs(
     g: &mut Prepared,
     tree: &mut Vec<f32>,
     order: impl ExactSizeIterator<Item = (usize, usize)>,
-    out: &mut Outputs<'_, P>,
-) -> usize {
-    match out.path_m.take() {
-        Some(path_m) => write_outputs_with::<true, P>(g, tree, order, out, path_m),
-        None => write_outputs_with::<false, P>(g, tree, order, out, &mut []),
-    }
+    out: &mut Outputs<'_>,
+) -> (usize, usize) {
+    let settled_len = order.len();
+    let written = match (out.path_m.take(), out.settled.take()) {
+        (Some(path_m), Some(settled)) => write_outputs_with::<true, true>(g, tree, order, out, path_m, settled),
+        (Some(path_m), None) => write_outputs_with::<true, false>(g, tree, order, out, path_m, &mut Vec::new()),
+        (None, Some(settled)) => write_outputs_with::<false, true>(g, tree, order, out, &mut [], settled),
+        (None, None) => write_outputs_with::<false, false>(g, tree, order, out, &mut [], &mut Vec::new()),
+    };
+    (written, settled_len)
 }
 
-fn write_outputs_with<const LENGTHS: bool, P: Fn(usize) -> usize>(
+fn write_outputs_with<const LENGTHS: bool, const SETTLED: bool>(
     g: &mut Prepared,
     tree: &mut Vec<f32>,
     order: impl ExactSizeIterator<Item = (usize, usize)>,
-    out: &mut Outputs<'_, P>,
+    out: &mut Outputs<'_>,
     path_m: &mut [f32],
+    settled: &mut Vec<u32>,
 ) -> usize {
     let n = g.cells.len();
     if LENGTHS && tree.len() != n {
         tree.clear();
         tree.resize(n, 0.0);
     }
-    out.settled.clear();
-    out.settled.resize(order.len(), 0);
+    settled.clear();
+    if SETTLED {
+        settled.resize(order.len(), 0);
+    }
+    let index_of = match out.index {
+        OutputIndex::Grid => &g.cell_of_padded[..n],
+        OutputIndex::Set => &g.set_of_padded[..n],
+    };
     let (g_cells, cell_of, tree) = (&mut g.cells[..], &g.cell_of_padded[..n], &mut tree[..]);
     let Some(mask) = n.checked_sub(1) else { return 0 };
     // Per packed predecessor field: the output code, and (for the lengths) the padded offset
@@ -960,17 +1007,20 @@ fn write_outputs_with<const LENGTHS: bool, P: Fn(usize) -> usize>(
     let steps: [f32; 16] = std::array::from_fn(|f| if f < 8 { step_cells(f) } else { 0.0 });
     let res_m = g.res_m;
     let mut written = 0usize;
-    for (k, ((u, field), settled)) in order.zip(out.settled.iter_mut()).enumerate() {
+    for (k, (u, field)) in order.enumerate() {
         let (i, field) = (u & mask, field & 15);
-        let cell = cell_of[i] as usize;
-        let at = (out.position)(cell);
+        let at = index_of[i] as usize;
         if let (Some(d), Some(p)) = (out.dist.get_mut(at), out.pred.get_mut(at)) {
             *d = -g_cells[i][0];
             *p = codes[field];
             written += 1;
         }
         g_cells[i][0] = f32::INFINITY;
-        *settled = cell as u32;
+        if SETTLED {
+            if let Some(s) = settled.get_mut(k) {
+                *s = cell_of[i];
+            }
+        }
         if LENGTHS {
             // The goal (settled first) is the root: length 0, whatever the scratch holds.
             let before = if k == 0 { 0.0 } else { tree[i.wrapping_add(offsets[field]) & mask] };
@@ -1418,7 +1468,7 @@ mod tests {
     /// Outputs onto a set of cells are the dense outputs at the set's cells: for the goal's
     /// component itself, for a superset (cells the goal does not reach stay +inf), and for a set
     /// missing reached cells (an error counting them, the other cells still right); bucket and
-    /// heap paths.
+    /// heap paths. A plain `prepare` forgets the set, and a set of the wrong size is refused.
     #[test]
     fn outputs_onto_a_set_are_the_dense_outputs_there() {
         let mut rng = SplitMix64::new(0xDA);
@@ -1429,6 +1479,7 @@ mod tests {
             assert_eq!(d.prepare(&case.passable, &case.cost, rows, cols, case.res_m), Ok(()));
             let (mut dist, mut pred, mut path, mut settled) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
             assert_eq!(d.run_from_into(case.goal, &mut dist, &mut pred, &mut path, &mut settled), Ok(()));
+            assert_eq!(d.run_onto(case.goal, &mut dist, &mut pred, &mut path), Err(DijkstraError::NotPrepared));
             let reached: Vec<bool> = dist.iter().map(|x| x.is_finite()).collect();
             let dropped = reached.iter().position(|&r| r && rng.chance(0.5));
             let sets: Vec<(Vec<bool>, usize)> = vec![
@@ -1438,26 +1489,26 @@ mod tests {
             ];
             for (in_set, off) in sets {
                 let cells: Vec<usize> = (0..n).filter(|&i| in_set[i]).collect();
-                let mut positions = vec![u32::MAX; n];
-                cells.iter().enumerate().for_each(|(p, &c)| positions[c] = p as u32);
+                assert_eq!(d.prepare_onto(&case.passable, &case.cost, rows, cols, case.res_m, &in_set), Ok(()));
                 for heap in [false, true] {
                     d.force_heap = heap;
-                    let (mut ds, mut ps, mut ms, mut ss) = (vec![3.0], vec![1u8; 900], Vec::new(), vec![7]);
-                    let r = d.run_from_onto(case.goal, &positions, cells.len(), &mut ds, &mut ps, &mut ms, &mut ss);
+                    let (mut ds, mut ps, mut ms) = (vec![3.0], vec![1u8; 900], Vec::new());
+                    let r = d.run_onto(case.goal, &mut ds, &mut ps, &mut ms);
                     assert_eq!(r, if off == 0 { Ok(()) } else { Err(DijkstraError::OffTheSet { cells: off }) });
                     assert_eq!((ds.len(), ps.len(), ms.len()), (cells.len(), cells.len(), cells.len()));
                     for (p, &c) in cells.iter().enumerate() {
                         assert_eq!((ds[p].to_bits(), ps[p], ms[p].to_bits()), (dist[c].to_bits(), pred[c], path[c].to_bits()), "cell {c}");
                     }
-                    ss.sort_unstable();
-                    let mut want = settled.clone();
-                    want.sort_unstable();
-                    assert_eq!(ss, want);
+                    // The grid is clean for the next run: the dense outputs again.
+                    let (mut d2, mut p2, mut m2, mut s2) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+                    assert_eq!(d.run_from_into(case.goal, &mut d2, &mut p2, &mut m2, &mut s2), Ok(()));
+                    assert!(d2.iter().zip(&dist).all(|(a, b)| a.to_bits() == b.to_bits()));
                 }
                 d.force_heap = false;
             }
-            let r = d.run_from_onto(case.goal, &[0; 3], 3, &mut dist, &mut pred, &mut path, &mut settled);
-            assert_eq!(r, Err(DijkstraError::LengthMismatch { cells: n }));
+            let bad = d.prepare_onto(&case.passable, &case.cost, rows, cols, case.res_m, &[true; 3]);
+            assert_eq!(bad, Err(DijkstraError::LengthMismatch { cells: n }));
+            assert_eq!(d.run_onto(case.goal, &mut dist, &mut pred, &mut path), Err(DijkstraError::NotPrepared));
         }
     }
 

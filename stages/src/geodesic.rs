@@ -70,7 +70,6 @@ pub struct GeodesicScratch {
     reach: Vec<bool>,
     /// The cells reachable from the agent: the cells of every slot's rasters.
     reachable: Arc<CellSet>,
-    settled: Vec<u32>,
     dijkstra: GridDijkstra,
 }
 
@@ -156,9 +155,9 @@ fn prepare_frame(bev: &BevRow, g: &RasterGeometry, cfg: &GeodesicConfig, s: &mut
     let agent = g.idx(bev.agent_row as usize, bev.agent_col as usize);
     reachable_from(&s.eff, g.rows, g.cols, agent, &mut s.reach);
     s.reachable = Arc::new(CellSet::from_mask(&s.reach));
-    // Costs are >= 1 and finite by construction, so this cannot fail; if it did (a bug), every
-    // `run_from` of the frame fails, which `dijkstra_from` handles.
-    let _ = s.dijkstra.prepare(&s.eff, &s.cost, g.rows, g.cols, g.res_m as f32);
+    // Costs are >= 1 and finite by construction, so this cannot fail (and the outputs are the
+    // reachable set's cells in row-major order, as in `reachable`); if it did (a bug), every run of the frame fails, which `dijkstra_from` handles.
+    let _ = s.dijkstra.prepare_onto(&s.eff, &s.cost, g.rows, g.cols, g.res_m as f32, &s.reach);
 }
 
 /// The reachable cell nearest an ego point (ties: lowest row, then column), with its distance:
@@ -264,15 +263,14 @@ struct Solved {
 
 fn dijkstra_from(goal: usize, s: &mut GeodesicScratch) -> Solved {
     let (mut d_w, mut pred, mut d_m) = (Vec::new(), Vec::new(), Vec::new());
-    let set = &s.reachable;
-    // On the frame's prepared grid the solver fails only for an impassable goal or one whose
-    // component is not the agent's (goals are reachable cells, so neither happens but through a
-    // bug), and a failure leaves every cell unreachable rather than panicking. D_m = res * D_pix
-    // comes with the run (the grid was prepared with `res` as f32).
-    if s.dijkstra.run_from_onto(goal, set.positions(), set.len(), &mut d_w, &mut pred, &mut d_m, &mut s.settled).is_err() {
-        let m = set.len();
+    // On the frame's grid, prepared onto the reachable set, the solver fails only for an
+    // impassable goal or one whose component is not the agent's (goals are reachable cells, so
+    // neither happens but through a bug), and a failure leaves every cell unreachable rather
+    // than panicking. D_m = res * D_pix comes with the run (the grid was prepared with `res` as
+    // f32).
+    if s.dijkstra.run_onto(goal, &mut d_w, &mut pred, &mut d_m).is_err() {
+        let m = s.reachable.len();
         (d_w, pred, d_m) = (vec![f32::INFINITY; m], vec![PRED_NONE; m], vec![f32::INFINITY; m]);
-        s.settled.clear();
     }
     Solved { d_w, d_m, pred }
 }
