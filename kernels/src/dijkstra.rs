@@ -505,12 +505,16 @@ struct Pending {
 /// (minimum over rounds that each cycle through 8 sector maps of the product's shape, ~25 %
 /// passable, the geodesic stage's cost map, 4 random goals each) and callgrind instructions.
 /// Per settled cell, per-run setup included, `prepare` once per 4 goals with `run_from` (the
-/// product's pattern when measured; `kernel_bench` now times `run_from_onto`, which adds the path
-/// lengths and fresh outputs on the goal's component) / [`GridDijkstra::run`] every time:
+/// product's pattern when measured) / [`GridDijkstra::run`] every time:
 /// - 51x101 (~1210 settled cells per run): 17.9 / 19.3 ns, 267 / 298 instructions (the previous
 ///   kernel, same session: 33.9 ns, 276 instructions);
 /// - 101x201 (~4670 settled cells): 18.2 / 19.9 ns, 264 / 295 instructions (before: 34.4 ns,
 ///   269 instructions).
+///
+/// The product's call since then, `prepare_onto` once per frame (the agent's component) and
+/// `run_onto` per goal in it, with the path lengths and fresh compact outputs (`kernel_bench`'s
+/// `dijkstra_frame`): 17.3 ns at 51x101 (~1210 settled cells), 17.8 ns at 101x201 (~4120), where
+/// `run_from_into` with its dense outputs took 18.7 and 20.6 ns in the same session.
 ///
 /// The instruction count barely moved: the gain is mispredictions (callgrind's branch simulation:
 /// ~2700 per run at 51x101 before, ~770 now, mostly stale entries and bucket ends). The 16 ns
