@@ -248,10 +248,9 @@ fn shard_counts(w: &ShardWork<'_>) -> ShardCounts {
 
 /// A whole `cofls build` in a child process, into a fresh output directory.
 fn build_run(opts: &BenchOptions, bundle: &Path, res_m: f64, threads: usize) -> Result<BuildRun, PipelineError> {
-    let out = opts.work.join(format!("build-res{res_m}-t{threads}"));
+    let (out, cfg_path) = build_run_paths(&opts.work, res_m, threads);
     let _ = std::fs::remove_dir_all(&out);
     std::fs::create_dir_all(&out).map_err(|e| PipelineError::io_err(e, "cannot create", &out))?;
-    let cfg_path = out.with_extension("toml");
     std::fs::write(&cfg_path, res_config(res_m)?.to_toml()).map_err(|e| PipelineError::io_err(e, "cannot write", &cfg_path))?;
     let start = Instant::now();
     let status = std::process::Command::new(&opts.exe)
@@ -283,6 +282,12 @@ fn build_run(opts: &BenchOptions, bundle: &Path, res_m: f64, threads: usize) -> 
     })
 }
 
+/// The output directory and the config file of a whole-build run.
+fn build_run_paths(work: &Path, res_m: f64, threads: usize) -> (PathBuf, PathBuf) {
+    let name = format!("build-res{res_m}-t{threads}");
+    (work.join(&name), work.join(format!("{name}.toml")))
+}
+
 /// Peak resident set size of this process (Linux `VmHWM`), if known.
 pub fn peak_rss_bytes() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -297,6 +302,16 @@ mod tests {
 
     fn times(s: [f64; 4]) -> StageTimes {
         StageTimes { bev_s: s[0], geodesic_s: s[1], field_s: s[2], targets_s: s[3] }
+    }
+
+    /// Regression: the config file was the output directory's name `with_extension("toml")`,
+    /// which replaced the ".1-t1" of "build-res0.1-t1": every run shared "build-res0.toml".
+    #[test]
+    fn each_build_run_has_its_own_config_file() {
+        let work = Path::new("w");
+        let (out, cfg) = build_run_paths(work, 0.1, 1);
+        assert_eq!((out.as_path(), cfg.as_path()), (Path::new("w/build-res0.1-t1"), Path::new("w/build-res0.1-t1.toml")));
+        assert_ne!(build_run_paths(work, 0.05, 2).1, cfg);
     }
 
     /// `--rounds` keeps each stage's fastest pass, stage by stage; shards add up.
