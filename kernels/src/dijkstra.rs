@@ -278,6 +278,9 @@ impl Prepared {
         self.rows = rows;
         self.cols = cols;
         self.padded_cols = cols + 2;
+        // `prepare_onto` refills it for the new border (a shape of the same padded size would
+        // otherwise keep old positions there).
+        self.set_of_padded.clear();
         let padded = ((rows + 2) * self.padded_cols).next_power_of_two();
         self.cells.clear();
         self.cells.resize(padded, [f32::NEG_INFINITY, 0.5]);
@@ -975,8 +978,8 @@ fn write_outputs(
     let written = match (out.path_m.take(), out.settled.take()) {
         (Some(path_m), Some(settled)) => write_outputs_with::<true, true>(g, tree, order, out, path_m, settled),
         (Some(path_m), None) => write_outputs_with::<true, false>(g, tree, order, out, path_m, &mut Vec::new()),
-        (None, Some(settled)) => write_outputs_with::<false, true>(g, tree, order, out, &mut [], settled),
-        (None, None) => write_outputs_with::<false, false>(g, tree, order, out, &mut [], &mut Vec::new()),
+        // Every run without lengths (`run_from`) asks for the settle order.
+        (None, settled) => write_outputs_with::<false, true>(g, tree, order, out, &mut [], settled.unwrap_or(&mut Vec::new())),
     };
     (written, settled_len)
 }

@@ -48,7 +48,7 @@ impl Default for OutputConfig {
 }
 
 /// The raw file: every table optional, every key optional, unknown keys rejected.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     pub pipeline: PipelineConfig,
@@ -59,6 +59,26 @@ pub struct Config {
     pub geodesic: GeodesicConfig,
     pub field: FieldConfig,
     pub targets: TargetsConfig,
+    /// `field.v_norm` is not given and follows `bev.x_max_m` (SPEC: v_norm = x_max), which
+    /// [`Config::resolve`] applies. Not a key: whether the file sets `v_norm`.
+    #[serde(skip)]
+    pub v_norm_follows_x_max: bool,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            pipeline: PipelineConfig::default(),
+            output: OutputConfig::default(),
+            ingest: IngestConfig::default(),
+            expand: ExpandConfig::default(),
+            bev: BevConfig::default(),
+            geodesic: GeodesicConfig::default(),
+            field: FieldConfig::default(),
+            targets: TargetsConfig::default(),
+            v_norm_follows_x_max: true,
+        }
+    }
 }
 
 /// A validated configuration. Only this form is hashed.
@@ -70,15 +90,15 @@ impl ResolvedConfig {
         &self.0
     }
 
-    /// The complete resolved config as TOML (what `cofls config` prints). A `field.v_norm` equal
-    /// to `bev.x_max_m` is printed as a comment, so that a copy of the output whose `x_max_m` is
-    /// edited still has v_norm follow it (as a file without the key does).
+    /// The complete resolved config as TOML (what `cofls config` prints). A `field.v_norm` that
+    /// follows `bev.x_max_m` is printed as a comment, so that a copy of the output whose
+    /// `x_max_m` is edited still has v_norm follow it (as the file without the key did).
     pub fn to_toml(&self) -> String {
         let header = "# cofls build configuration: every key with its resolved value.\n\
                       # Copy this file, edit it, and pass it with `cofls build --config FILE`.\n\n";
         let text = toml::to_string(&self.0).unwrap_or_default();
         let c = &self.0;
-        let text = if c.field.v_norm == c.bev.x_max_m {
+        let text = if c.v_norm_follows_x_max {
             let note = format!("# v_norm = {:?} follows bev.x_max_m while this key is absent (set it to pin it)", c.field.v_norm);
             comment_out(&text, "field", "v_norm", &note)
         } else {
@@ -98,13 +118,17 @@ impl Config {
     pub fn parse_toml(text: &str) -> Result<Config, String> {
         let mut config: Config = toml::from_str(text).map_err(|e| e.to_string())?;
         let table: toml::Table = text.parse().map_err(|e: toml::de::Error| e.to_string())?;
-        if table.get("field").and_then(|f| f.get("v_norm")).is_none() {
+        config.v_norm_follows_x_max = table.get("field").and_then(|f| f.get("v_norm")).is_none();
+        if config.v_norm_follows_x_max {
             config.field.v_norm = config.bev.x_max_m;
         }
         Ok(config)
     }
 
-    pub fn resolve(self) -> Result<ResolvedConfig, String> {
+    pub fn resolve(mut self) -> Result<ResolvedConfig, String> {
+        if self.v_norm_follows_x_max {
+            self.field.v_norm = self.bev.x_max_m;
+        }
         let p = &self.pipeline;
         if p.episodes_per_shard == 0 {
             return Err("pipeline.episodes_per_shard must be at least 1".into());
@@ -178,10 +202,17 @@ mod tests {
         let edited = printed.replace("x_max_m = 5.0", "x_max_m = 3.0");
         assert_ne!(edited, printed);
         assert_eq!(Config::parse_toml(&edited).unwrap().field.v_norm, 3.0);
-        let pinned = Config::parse_toml("[field]\nv_norm = 4.0\n").unwrap().resolve().unwrap().to_toml();
-        assert!(pinned.contains("\nv_norm = 4.0\n"), "{pinned}");
-        let edited = pinned.replace("x_max_m = 5.0", "x_max_m = 3.0");
-        assert_eq!(Config::parse_toml(&edited).unwrap().field.v_norm, 4.0);
+        // Pinned, also to the value it would follow (a review finding: that one was commented out).
+        for v in ["4.0", "5.0"] {
+            let pinned = Config::parse_toml(&format!("[field]\nv_norm = {v}\n")).unwrap().resolve().unwrap().to_toml();
+            assert!(pinned.contains(&format!("\nv_norm = {v}\n")), "{pinned}");
+            let edited = pinned.replace("x_max_m = 5.0", "x_max_m = 3.0");
+            assert_eq!(Config::parse_toml(&edited).unwrap().field.v_norm.to_string(), v.trim_end_matches(".0"));
+        }
+        // Set in code: resolution applies the rule.
+        let mut c = Config::default();
+        c.bev.x_max_m = 4.0;
+        assert_eq!(c.resolve().unwrap().get().field.v_norm, 4.0);
     }
 
     #[test]

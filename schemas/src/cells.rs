@@ -125,10 +125,10 @@ impl<T: Copy> CellValues<T> {
         Self::new(Background::Uniform(fill), cells.clone(), values, 1)
     }
 
-    /// A dense raster as it is (its own background, on no cells).
-    pub fn dense(raster: Vec<T>, width: usize) -> Self {
-        let raster_cells = raster.len() / width.max(1);
-        Self { background: Background::Shared(Arc::new(raster)), cells: Arc::new(CellSet::empty(raster_cells)), values: Vec::new(), width }
+    /// A dense raster as it is (its own background, on no cells); `width` must divide its length.
+    pub fn dense(raster: Vec<T>, width: usize) -> Result<Self, SchemaError> {
+        let cells = Arc::new(CellSet::empty(raster.len() / width.max(1)));
+        Self::new(Background::Shared(Arc::new(raster)), cells, Vec::new(), width)
     }
 
     /// `dense` on the cells of `cells`, `fill` elsewhere (which `dense` must hold there: the
@@ -173,9 +173,14 @@ impl<T: Copy> CellValues<T> {
         self.len() == 0
     }
 
-    /// Value `k` of raster cell `cell` (panics out of range, like indexing the dense raster).
+    /// Value `k` of raster cell `cell`.
+    ///
+    /// # Panics
+    /// Out of range (`cell` beyond the raster or `k` beyond the width), like indexing the dense
+    /// raster.
     #[inline]
     pub fn at(&self, cell: usize, k: usize) -> T {
+        assert!(cell < self.cells.raster_cells() && k < self.width, "cell {cell} value {k} out of range");
         match self.cells.position(cell) {
             Some(p) => self.values[p * self.width + k],
             None => match &self.background {
@@ -240,7 +245,8 @@ mod tests {
         assert_eq!(v.values(), &[1.0, 2.0, 3.0]);
         assert_eq!(v.to_dense(), dense);
         assert_eq!((0..5).map(|i| v.get(i)).collect::<Vec<_>>(), dense);
-        assert_eq!(v, CellValues::dense(dense.clone(), 1));
+        assert_eq!(v, CellValues::dense(dense.clone(), 1).unwrap());
+        assert!(CellValues::dense(dense.clone(), 2).is_err() && CellValues::dense(dense.clone(), 0).is_err());
         let err = CellValues::compact(&dense, set(&[1, 1, 1, 0, 0]), 9.0f32, "x").unwrap_err();
         assert!(err.to_string().contains("x: cell 4 holds 3.0"), "{err}");
         assert!(CellValues::compact(&dense, set(&[1, 1]), 9.0f32, "x").is_err());
@@ -254,5 +260,12 @@ mod tests {
         assert_eq!((v.at(2, 1), v.at(3, 0), v.len()), (-2.0, 6.0, 8));
         assert!(CellValues::new(Background::Shared(background), set(&[0, 1, 1, 0]), vec![-1.0, -2.0], 2).is_err());
         assert!(CellValues::new(Background::Uniform(0.0), set(&[0, 1]), vec![1.0], 0).is_err());
+    }
+
+    #[test]
+    #[should_panic(expected = "out of range")]
+    fn a_cell_beyond_the_raster_panics_as_indexing_would() {
+        let v = CellValues::on_cells(255u8, &set(&[0, 1]), vec![3]).unwrap();
+        let _ = v.at(2, 0);
     }
 }

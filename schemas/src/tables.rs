@@ -585,9 +585,8 @@ impl Table for GeodesicRow {
                     reachable.len()
                 )));
             }
-            if let Some(&code) = pred.iter().find(|&&p| usize::from(p) >= PRED_STEPS.len() && p != PRED_NONE) {
-                return Err(SchemaError::Invalid(format!("geodesic row {i}: pred holds code {code}, not 0..7 or {PRED_NONE}")));
-            }
+            check_predecessors(&pred, &finite, ctx.geometry.rows, ctx.geometry.cols)
+                .map_err(|e| SchemaError::Invalid(format!("geodesic row {i}: {e}")))?;
             let row = GeodesicRow {
                 episode_id: id.value(i).to_string(),
                 frame_idx: fi.value(i),
@@ -613,6 +612,26 @@ impl Table for GeodesicRow {
         }
         Ok(out)
     }
+}
+
+/// Every predecessor code is a step (0..7) or [`PRED_NONE`], and a step from a reachable cell
+/// leads to a reachable cell inside the raster (so that walking the chain cannot leave it).
+fn check_predecessors(pred: &[u8], reachable: &[bool], rows: usize, cols: usize) -> Result<(), String> {
+    for (cell, (&code, &inside)) in pred.iter().zip(reachable).enumerate() {
+        if code == PRED_NONE {
+            continue;
+        }
+        let Some(&(dr, dc)) = PRED_STEPS.get(usize::from(code)) else {
+            return Err(format!("pred holds code {code} at cell {cell}, not 0..7 or {PRED_NONE}"));
+        };
+        let (r, c) = (cell / cols, cell % cols);
+        let target = r.checked_add_signed(isize::from(dr)).zip(c.checked_add_signed(isize::from(dc)));
+        let leads_in = target.is_some_and(|(tr, tc)| tr < rows && tc < cols && reachable[tr * cols + tc]);
+        if inside && !leads_in {
+            return Err(format!("pred code {code} at cell {cell} leads off the reachable cells"));
+        }
+    }
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -697,8 +716,12 @@ impl Table for FieldRow {
         let r = ColReader::new(batch, Self::NAME);
         let (id, fi, slot, cand) = (r.str("episode_id")?, r.u32("frame_idx")?, r.u8("slot")?, r.u16("candidate")?);
         let fields: Vec<FieldValues> = match ctx.field_dtype {
-            FieldDtype::F16 => r.raster::<f16>("field", n)?.into_iter().map(|v| FieldValues::F16(CellValues::dense(v, 2))).collect(),
-            FieldDtype::F32 => r.raster::<f32>("field", n)?.into_iter().map(|v| FieldValues::F32(CellValues::dense(v, 2))).collect(),
+            FieldDtype::F16 => {
+                r.raster::<f16>("field", n)?.into_iter().map(|v| CellValues::dense(v, 2).map(FieldValues::F16)).collect::<Result<_, _>>()?
+            }
+            FieldDtype::F32 => {
+                r.raster::<f32>("field", n)?.into_iter().map(|v| CellValues::dense(v, 2).map(FieldValues::F32)).collect::<Result<_, _>>()?
+            }
         };
         Ok(fields
             .into_iter()
@@ -881,7 +904,9 @@ mod tests {
     #[test]
     fn geodesic_rows_round_trip_on_shared_reachable_sets() {
         let ctx = ctx();
-        let (a, b) = (reach(&ctx, &[4, 5, 13]), reach(&ctx, &[2, 4]));
+        // Cells 4 and 5 are (row 0, columns 4 and 5), cell 13 is (1, 4): 9 columns.
+        let (a, b) = (reach(&ctx, &[4, 5, 13]), reach(&ctx, &[3, 4]));
+        assert_eq!((ctx.geometry.rows, ctx.geometry.cols), (5, 9));
         let rows = vec![
             geodesic_row(&a, 0, vec![1.0, 2.0, 0.0], f32::INFINITY, vec![0, 6, PRED_NONE]),
             geodesic_row(&a, 1, vec![3.0, 0.0, 1.0], f32::INFINITY, vec![2, PRED_NONE, 4]),
@@ -890,7 +915,7 @@ mod tests {
         let back = GeodesicRow::from_batch(&GeodesicRow::to_batch(&rows, &ctx).unwrap(), &ctx).unwrap();
         assert_eq!(back, rows);
         assert!(Arc::ptr_eq(back[0].reachable(), back[1].reachable()));
-        assert_eq!(back[2].reachable().cells(), &[2, 4]);
+        assert_eq!(back[2].reachable().cells(), &[3, 4]);
         assert_eq!((back[0].d_w.get(13), back[0].d_w.get(12), back[0].pred.get(12)), (0.0, f32::INFINITY, PRED_NONE));
     }
 
@@ -901,9 +926,14 @@ mod tests {
         let read = |row: GeodesicRow| GeodesicRow::from_batch(&GeodesicRow::to_batch(&[row], &ctx).unwrap(), &ctx).unwrap_err().to_string();
         let unreachable_cell = read(geodesic_row(&a, 0, vec![1.0, f32::INFINITY], f32::INFINITY, vec![0, 0]));
         assert!(unreachable_cell.contains("reachable_cells is 2 but d_w has 1 finite cells"), "{unreachable_cell}");
-        let d_m_off_the_set = read(geodesic_row(&a, 0, vec![1.0, 0.0], 7.0, vec![0, PRED_NONE]));
+        let d_m_off_the_set = read(geodesic_row(&a, 0, vec![1.0, 0.0], 7.0, vec![2, PRED_NONE]));
         assert!(d_m_off_the_set.contains("d_m: cell 0 holds 7.0 where inf is expected"), "{d_m_off_the_set}");
         let bad_code = read(geodesic_row(&a, 0, vec![1.0, 0.0], f32::INFINITY, vec![9, PRED_NONE]));
-        assert!(bad_code.contains("pred holds code 9"), "{bad_code}");
+        assert!(bad_code.contains("pred holds code 9 at cell 4"), "{bad_code}");
+        // Cell 4 is in row 0: code 4 steps to row -1; cell 5's code 0 steps to cell 14, not reachable.
+        let off_the_raster = read(geodesic_row(&a, 0, vec![1.0, 0.0], f32::INFINITY, vec![4, PRED_NONE]));
+        assert!(off_the_raster.contains("pred code 4 at cell 4 leads off the reachable cells"), "{off_the_raster}");
+        let off_the_set = read(geodesic_row(&a, 0, vec![0.0, 1.0], f32::INFINITY, vec![PRED_NONE, 0]));
+        assert!(off_the_set.contains("pred code 0 at cell 5 leads off"), "{off_the_set}");
     }
 }

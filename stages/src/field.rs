@@ -163,11 +163,30 @@ fn stencil(reachable: &CellSet, g: &RasterGeometry, i: usize, inv_res: f32) -> S
     Stencil { row, col, row_scale, col_scale }
 }
 
-/// The velocity field of one slot, in f32 (components interleaved (v_fwd, v_lft)).
+/// The velocity field of one slot, in f32 (components interleaved (v_fwd, v_lft)); errors as
+/// [`field_row`].
 pub fn velocity_field(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) -> Result<Vec<f32>, SchemaError> {
+    check_rasters(geo, g)?;
     fill_reachable_values(geo, g, cfg, s);
     let (background, cells) = (Background::Shared(s.escape.clone()), geo.reachable().clone());
     Ok(CellValues::new(background, cells, std::mem::take(&mut s.reachable_v), 2)?.to_dense())
+}
+
+/// `d_w`, `d_m` and `pred` are held by one cell set (the values are read by its positions) of
+/// the geometry's raster.
+fn check_rasters(geo: &GeodesicRow, g: &RasterGeometry) -> Result<(), SchemaError> {
+    let set = geo.reachable();
+    let same = |other: &Arc<CellSet>| Arc::ptr_eq(other, set) || other == set;
+    if set.raster_cells() != g.cells() || !same(geo.d_m.cells()) || !same(geo.pred.cells()) {
+        return Err(SchemaError::Invalid(format!(
+            "geodesic row of {} frame {} slot {}: d_w, d_m and pred are not held by one set of the {} raster cells",
+            geo.episode_id,
+            geo.frame_idx,
+            geo.slot,
+            g.cells()
+        )));
+    }
+    Ok(())
 }
 
 /// The cache for the slot's reachable set, and the field at its reachable cells into
@@ -212,8 +231,10 @@ fn predecessor_direction(pred: u8) -> [f32; 2] {
 }
 
 /// The stored `fields` row of a slot: the frame's escape field with the slot's values on its
-/// reachable cells. Errors only if the geodesic row's rasters do not share one cell set.
+/// reachable cells. Errors if the geodesic row's rasters do not share one cell set of the
+/// geometry's raster.
 pub fn field_row(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) -> Result<FieldRow, SchemaError> {
+    check_rasters(geo, g)?;
     fill_reachable_values(geo, g, cfg, s);
     let cells = geo.reachable().clone();
     let field = match cfg.dtype {
@@ -232,6 +253,45 @@ mod tests {
     use super::*;
 
     /// Regression: an infinite escape speed (TOML `inf`) passed validation and gave NaN fields.
+    /// A row whose rasters are held by different sets (or are of another raster) is an error,
+    /// not a field read at the wrong positions.
+    #[test]
+    fn rasters_on_different_sets_are_an_error() {
+        let g = RasterGeometry::new(1.0, 0.25, std::f64::consts::FRAC_PI_2, 1.0).unwrap();
+        let set = |cells: &[usize], n: usize| {
+            let mut mask = vec![false; n];
+            cells.iter().for_each(|&c| mask[c] = true);
+            Arc::new(CellSet::from_mask(&mask))
+        };
+        let (a, b) = (set(&[4, 13], g.cells()), set(&[4, 5, 13], g.cells()));
+        let row = |d_m_set: &Arc<CellSet>, d_m: Vec<f32>| GeodesicRow {
+            episode_id: "ep".into(),
+            frame_idx: 0,
+            slot: 0,
+            candidate: 0,
+            family: "anchor".into(),
+            agent_row: 0,
+            agent_col: 4,
+            goal_row: 1,
+            goal_col: 4,
+            stop_snapped: false,
+            agent_d_w: 1.0,
+            agent_d_m: 0.25,
+            w_g: 1.0,
+            w_obs: 5.0,
+            b_obs: 2.0,
+            d_w: CellValues::on_cells(f32::INFINITY, &a, vec![1.0, 0.0]).unwrap(),
+            d_m: CellValues::on_cells(f32::INFINITY, d_m_set, d_m).unwrap(),
+            pred: CellValues::on_cells(PRED_NONE, &a, vec![0, PRED_NONE]).unwrap(),
+        };
+        let cfg = FieldConfig::default();
+        assert!(field_row(&row(&a, vec![0.25, 0.0]), &g, &cfg, &mut FieldScratch::default()).is_ok());
+        let err = field_row(&row(&b, vec![0.25, 0.5, 0.0]), &g, &cfg, &mut FieldScratch::default()).unwrap_err();
+        assert!(err.to_string().contains("not held by one set"), "{err}");
+        let other = RasterGeometry::new(2.0, 0.25, std::f64::consts::FRAC_PI_2, 2.0).unwrap();
+        assert!(velocity_field(&row(&a, vec![0.25, 0.0]), &other, &cfg, &mut FieldScratch::default()).is_err());
+    }
+
     #[test]
     fn non_finite_parameters_are_rejected() {
         assert!(FieldConfig::default().validate().is_ok());

@@ -13,7 +13,7 @@
 //! Invariants: the trajectory starts at (0, 0) and ends at the goal cell's centre; a zero-length
 //! path gives an all-zero trajectory.
 
-use cofls_kernels::dijkstra::{PRED_NONE, STEPS};
+use cofls_kernels::dijkstra::STEPS;
 use cofls_schemas::{Family, GeodesicRow, RasterGeometry, TargetRow};
 use serde::{Deserialize, Serialize};
 
@@ -81,13 +81,14 @@ pub fn backtrack(geo: &GeodesicRow, g: &RasterGeometry) -> Vec<[f64; 2]> {
     };
     push(r, c, &mut pts);
     for _ in 0..g.cells() {
-        let p = geo.pred.at(r * g.cols + c, 0);
-        if p == PRED_NONE {
+        // Codes and their targets were checked when the row was made or read, so a step that
+        // would leave the raster ends the chain rather than being followed.
+        let Some(&(dr, dc)) = STEPS.get(usize::from(geo.pred.at(r * g.cols + c, 0))) else { break };
+        let (Some(nr), Some(nc)) = (r.checked_add_signed(isize::from(dr)), c.checked_add_signed(isize::from(dc))) else { break };
+        if nr >= g.rows || nc >= g.cols {
             break;
         }
-        let (dr, dc) = STEPS[p as usize];
-        r = (r as isize + isize::from(dr)) as usize;
-        c = (c as isize + isize::from(dc)) as usize;
+        (r, c) = (nr, nc);
         push(r, c, &mut pts);
     }
     pts
@@ -203,5 +204,47 @@ pub fn target_row(geo: &GeodesicRow, instruction: &str, official_action: u8, g: 
         action,
         training_eligible: eligible,
         lookahead_theta_rad: theta,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cofls_schemas::{CellSet, CellValues};
+    use std::sync::Arc;
+
+    /// Regression (review): a predecessor stepping off the raster made the walk compute
+    /// `usize::MAX * cols` (a panic in debug builds, a point 4.6e18 m away in release).
+    #[test]
+    fn a_chain_that_would_leave_the_raster_ends_there() {
+        let g = RasterGeometry::new(1.0, 0.25, std::f64::consts::FRAC_PI_2, 1.0).unwrap();
+        let agent = g.idx(0, g.k);
+        let mut mask = vec![false; g.cells()];
+        mask[agent] = true;
+        let set = Arc::new(CellSet::from_mask(&mask));
+        let geo = GeodesicRow {
+            episode_id: "ep".into(),
+            frame_idx: 0,
+            slot: 0,
+            candidate: 0,
+            family: "anchor".into(),
+            agent_row: 0,
+            agent_col: g.k as u16,
+            goal_row: 0,
+            goal_col: g.k as u16,
+            stop_snapped: false,
+            agent_d_w: 0.0,
+            agent_d_m: 0.0,
+            w_g: 1.0,
+            w_obs: 5.0,
+            b_obs: 1.0,
+            d_w: CellValues::on_cells(f32::INFINITY, &set, vec![0.0]).unwrap(),
+            d_m: CellValues::on_cells(f32::INFINITY, &set, vec![0.0]).unwrap(),
+            // Code 4 steps to row -1.
+            pred: CellValues::on_cells(cofls_kernels::dijkstra::PRED_NONE, &set, vec![4]).unwrap(),
+        };
+        let pts = backtrack(&geo, &g);
+        assert!(pts.iter().all(|p| p[0].abs() <= g.x_max_m && p[1].abs() <= g.x_max_m), "{pts:?}");
+        assert!(pts.len() <= 2);
     }
 }
