@@ -55,6 +55,47 @@ impl RasterValue for f16 {
     }
 }
 
+/// A row of a raster column: its number of values and their little-endian bytes.
+pub trait RasterRow<T: RasterValue> {
+    /// Number of values.
+    fn value_count(&self) -> usize;
+    /// Writes the row into `out`, `value_count() * T::BYTES` long.
+    fn write_le(&self, out: &mut [u8]);
+}
+
+impl<T: RasterValue> RasterRow<T> for &[T] {
+    fn value_count(&self) -> usize {
+        <[T]>::len(self)
+    }
+
+    fn write_le(&self, out: &mut [u8]) {
+        // Fixed-width chunks of a sized buffer: no length update per value, so the copy
+        // vectorises.
+        for (o, &x) in out.chunks_exact_mut(T::BYTES).zip(self.iter()) {
+            x.put(o);
+        }
+    }
+}
+
+impl<T: RasterValue> RasterRow<T> for &CellValues<T> {
+    fn value_count(&self) -> usize {
+        CellValues::len(self)
+    }
+
+    /// The background, then the values on the cells.
+    fn write_le(&self, out: &mut [u8]) {
+        match self.background() {
+            Background::Uniform(x) => out.chunks_exact_mut(T::BYTES).for_each(|o| x.put(o)),
+            Background::Shared(b) => out.chunks_exact_mut(T::BYTES).zip(b.iter()).for_each(|(o, &x)| x.put(o)),
+        }
+        let width_bytes = self.width() * T::BYTES;
+        for (&cell, values) in self.cells().cells().iter().zip(CellValues::values(self).chunks_exact(self.width())) {
+            let at = cell as usize * width_bytes;
+            out[at..at + width_bytes].chunks_exact_mut(T::BYTES).zip(values).for_each(|(o, &x)| x.put(o));
+        }
+    }
+}
+
 /// Accumulates named columns; `finish` makes the batch with the given schema metadata.
 #[derive(Default)]
 pub struct Cols {
@@ -122,55 +163,18 @@ impl Cols {
     }
     /// A raster column: one FixedSizeBinary(n * width) blob per row holding the row's n values
     /// little-endian, row-major. (Parquet writers spend per-value work on list leaves; a blob
-    /// is one value per row, and readers reshape it with the geometry in the metadata.)
-    pub fn raster<'a, T: RasterValue + 'a>(&mut self, name: &str, n: usize, v: impl Iterator<Item = &'a [T]>) -> Result<(), SchemaError> {
+    /// is one value per row, and readers reshape it with the geometry in the metadata.) Rows
+    /// are dense slices or [`CellValues`] (expanded here).
+    pub fn raster<T: RasterValue, R: RasterRow<T>>(&mut self, name: &str, n: usize, v: impl Iterator<Item = R>) -> Result<(), SchemaError> {
         let mut bytes = Vec::new();
         let mut rows = 0usize;
         for row in v {
-            if row.len() != n {
-                return Err(SchemaError::Shape { column: name.to_string(), expected: n, got: row.len() });
-            }
-            // Sized first and filled in fixed-width chunks: no length update per value, so the
-            // copy vectorises.
-            let start = bytes.len();
-            bytes.resize(start + n * T::BYTES, 0);
-            for (out, &x) in bytes[start..].chunks_exact_mut(T::BYTES).zip(row) {
-                x.put(out);
-            }
-            rows += 1;
-        }
-        let width = (n * T::BYTES) as i32;
-        debug_assert_eq!(bytes.len(), rows * n * T::BYTES);
-        self.push(name, Arc::new(FixedSizeBinaryArray::new(width, Buffer::from_vec(bytes), None)), false);
-        Ok(())
-    }
-
-    /// A raster column (as [`Cols::raster`]) from rows held by their cell values: each row's
-    /// background, then its values on its cells.
-    pub fn raster_cells<'a, T: RasterValue + 'a>(
-        &mut self,
-        name: &str,
-        n: usize,
-        v: impl Iterator<Item = &'a CellValues<T>>,
-    ) -> Result<(), SchemaError> {
-        let mut bytes = Vec::new();
-        let mut rows = 0usize;
-        for row in v {
-            if row.len() != n {
-                return Err(SchemaError::Shape { column: name.to_string(), expected: n, got: row.len() });
+            if row.value_count() != n {
+                return Err(SchemaError::Shape { column: name.to_string(), expected: n, got: row.value_count() });
             }
             let start = bytes.len();
             bytes.resize(start + n * T::BYTES, 0);
-            let out = &mut bytes[start..];
-            match row.background() {
-                Background::Uniform(x) => out.chunks_exact_mut(T::BYTES).for_each(|o| x.put(o)),
-                Background::Shared(b) => out.chunks_exact_mut(T::BYTES).zip(b.iter()).for_each(|(o, &x)| x.put(o)),
-            }
-            let width_bytes = row.width() * T::BYTES;
-            for (&cell, values) in row.cells().cells().iter().zip(row.values().chunks_exact(row.width())) {
-                let at = cell as usize * width_bytes;
-                out[at..at + width_bytes].chunks_exact_mut(T::BYTES).zip(values).for_each(|(o, &x)| x.put(o));
-            }
+            row.write_le(&mut bytes[start..]);
             rows += 1;
         }
         let width = (n * T::BYTES) as i32;

@@ -553,9 +553,9 @@ impl Table for GeodesicRow {
         c.f32("w_g", rows.iter().map(|r| r.w_g));
         c.f32("w_obs", rows.iter().map(|r| r.w_obs));
         c.f32("b_obs", rows.iter().map(|r| r.b_obs));
-        c.raster_cells("d_w", n, rows.iter().map(|r| &r.d_w))?;
-        c.raster_cells("d_m", n, rows.iter().map(|r| &r.d_m))?;
-        c.raster_cells("pred", n, rows.iter().map(|r| &r.pred))?;
+        c.raster("d_w", n, rows.iter().map(|r| &r.d_w))?;
+        c.raster("d_m", n, rows.iter().map(|r| &r.d_m))?;
+        c.raster("pred", n, rows.iter().map(|r| &r.pred))?;
         let steps = "codes 0..7 = (d_row, d_col) (1,0) (1,1) (0,1) (-1,1) (-1,0) (-1,-1) (0,-1) (1,-1); 255 = none";
         c.finish(metadata::<Self>(ctx, &[("cofls.pred_codes", steps.to_string())]))
     }
@@ -694,7 +694,7 @@ impl Table for FieldRow {
                         FieldValues::F32(_) => Err(wrong()),
                     })
                     .collect::<Result<_, _>>()?;
-                c.raster_cells("field", n, vals.into_iter())?;
+                c.raster("field", n, vals.into_iter())?;
             }
             FieldDtype::F32 => {
                 let vals: Vec<&CellValues<f32>> = rows
@@ -704,7 +704,7 @@ impl Table for FieldRow {
                         FieldValues::F16(_) => Err(wrong()),
                     })
                     .collect::<Result<_, _>>()?;
-                c.raster_cells("field", n, vals.into_iter())?;
+                c.raster("field", n, vals.into_iter())?;
             }
         }
         c.finish(metadata::<Self>(ctx, &[("cofls.field_dtype", ctx.field_dtype.as_str().to_string())]))
