@@ -114,18 +114,17 @@ impl ResolvedConfig {
 
 impl Config {
     /// Parses a raw file. A `field.v_norm` the file does not set follows `bev.x_max_m` (SPEC:
-    /// v_norm = x_max), so changing the raster's extent keeps stored speeds in its units.
+    /// v_norm = x_max; applied by [`Config::resolve`]), so changing the raster's extent keeps
+    /// stored speeds in its units.
     pub fn parse_toml(text: &str) -> Result<Config, String> {
         let mut config: Config = toml::from_str(text).map_err(|e| e.to_string())?;
         let table: toml::Table = text.parse().map_err(|e: toml::de::Error| e.to_string())?;
         config.v_norm_follows_x_max = table.get("field").and_then(|f| f.get("v_norm")).is_none();
-        if config.v_norm_follows_x_max {
-            config.field.v_norm = config.bev.x_max_m;
-        }
         Ok(config)
     }
 
     pub fn resolve(mut self) -> Result<ResolvedConfig, String> {
+        // The one place the follow rule is applied, whether the config was parsed or built.
         if self.v_norm_follows_x_max {
             self.field.v_norm = self.bev.x_max_m;
         }
@@ -182,6 +181,10 @@ pub fn load_config(path: Option<&Path>) -> Result<ResolvedConfig, PipelineError>
 mod tests {
     use super::*;
 
+    fn v_norm_of(toml: &str) -> f64 {
+        Config::parse_toml(toml).unwrap().resolve().unwrap().get().field.v_norm
+    }
+
     #[test]
     fn printed_defaults_parse_back_to_the_same_config() {
         let resolved = Config::default().resolve().unwrap();
@@ -201,13 +204,13 @@ mod tests {
         assert!(printed.contains("# v_norm = 5.0 follows bev.x_max_m"), "{printed}");
         let edited = printed.replace("x_max_m = 5.0", "x_max_m = 3.0");
         assert_ne!(edited, printed);
-        assert_eq!(Config::parse_toml(&edited).unwrap().field.v_norm, 3.0);
+        assert_eq!(v_norm_of(&edited), 3.0);
         // Pinned, also to the value it would follow (a review finding: that one was commented out).
         for v in ["4.0", "5.0"] {
             let pinned = Config::parse_toml(&format!("[field]\nv_norm = {v}\n")).unwrap().resolve().unwrap().to_toml();
             assert!(pinned.contains(&format!("\nv_norm = {v}\n")), "{pinned}");
             let edited = pinned.replace("x_max_m = 5.0", "x_max_m = 3.0");
-            assert_eq!(Config::parse_toml(&edited).unwrap().field.v_norm.to_string(), v.trim_end_matches(".0"));
+            assert_eq!(v_norm_of(&edited).to_string(), v.trim_end_matches(".0"));
         }
         // Set in code: resolution applies the rule.
         let mut c = Config::default();
@@ -225,8 +228,8 @@ mod tests {
         assert_eq!(partial.field.v_norm, 5.0);
         assert!(Config::parse_toml("[bev]\nres_m = 0.0\n").unwrap().resolve().is_err());
         // v_norm follows x_max unless set.
-        assert_eq!(Config::parse_toml("[bev]\nx_max_m = 3.0\n").unwrap().field.v_norm, 3.0);
-        assert_eq!(Config::parse_toml("[bev]\nx_max_m = 3.0\n[field]\nv_norm = 5.0\n").unwrap().field.v_norm, 5.0);
+        assert_eq!(v_norm_of("[bev]\nx_max_m = 3.0\n"), 3.0);
+        assert_eq!(v_norm_of("[bev]\nx_max_m = 3.0\n[field]\nv_norm = 5.0\n"), 5.0);
         assert!(Config::parse_toml("[pipeline]\nepisodes_per_shard = 0\n").unwrap().resolve().is_err());
     }
 }

@@ -252,7 +252,6 @@ pub fn field_row(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &m
 mod tests {
     use super::*;
 
-    /// Regression: an infinite escape speed (TOML `inf`) passed validation and gave NaN fields.
     /// A row whose rasters are held by different sets (or are of another raster) is an error,
     /// not a field read at the wrong positions.
     #[test]
@@ -292,6 +291,7 @@ mod tests {
         assert!(velocity_field(&row(&a, vec![0.25, 0.0]), &other, &cfg, &mut FieldScratch::default()).is_err());
     }
 
+    /// Regression: an infinite escape speed (TOML `inf`) passed validation and gave NaN fields.
     #[test]
     fn non_finite_parameters_are_rejected() {
         assert!(FieldConfig::default().validate().is_ok());

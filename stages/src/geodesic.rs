@@ -155,8 +155,9 @@ fn prepare_frame(bev: &BevRow, g: &RasterGeometry, cfg: &GeodesicConfig, s: &mut
     let agent = g.idx(bev.agent_row as usize, bev.agent_col as usize);
     reachable_from(&s.eff, g.rows, g.cols, agent, &mut s.reach);
     s.reachable = Arc::new(CellSet::from_mask(&s.reach));
-    // Costs are >= 1 and finite by construction, so this cannot fail (and the outputs are the
-    // reachable set's cells in row-major order, as in `reachable`); if it did (a bug), every run of the frame fails, which `dijkstra_from` handles.
+    // Costs are >= 1 and finite by construction, so this cannot fail; if it did (a bug), every
+    // run of the frame fails, which `dijkstra_from` handles. The outputs are the reachable
+    // cells in row-major order, as in `reachable`.
     let _ = s.dijkstra.prepare_onto(&s.eff, &s.cost, g.rows, g.cols, g.res_m as f32, &s.reach);
 }
 
