@@ -22,7 +22,9 @@
 //!   Non-finite coordinates or magnitudes above [`MAX_COORD`] also visit nothing.
 //!
 //! Work is proportional to the covered cells plus the triangle's row span inside the grid: per
-//! row, each edge's column bound is found from its analytic crossing and then confirmed by the
+//! row, each edge's column bound is its analytic crossing rounded to a column when the crossing
+//! is provably clear of every column (see [`clear_crossing`]; no predicate evaluation, no
+//! branch that mispredicts), and otherwise found from the crossing and confirmed by the
 //! predicate, which is monotone along a row (every f64 operation in it is monotone).
 
 /// Vertices with a coordinate of larger magnitude visit nothing: this keeps every product of the
@@ -38,8 +40,11 @@ struct Edge {
     dc: f64,
     /// +1 when the triangle lies where `E >= 0`, -1 when it lies where `E <= 0`.
     inside_sign: f64,
-    /// `dc / dr` (0 when `dr` is 0): the analytic crossing of a row, only a starting guess.
+    /// `dc / dr` (0 when `dr` is 0): the analytic crossing of a row.
     slope: f64,
+    /// A crossing this far from the nearest column decides the edge's bound in the row without a
+    /// predicate evaluation (infinite: never; see [`clear_crossing`]).
+    clear_margin: f64,
 }
 
 impl Edge {
@@ -48,7 +53,7 @@ impl Edge {
         let (p0, p1, traversal) = if (a[0], a[1]) <= (b[0], b[1]) { (a, b, 1.0) } else { (b, a, -1.0) };
         let (dr, dc) = (p1[0] - p0[0], p1[1] - p0[1]);
         let slope = if dr == 0.0 { 0.0 } else { dc / dr };
-        let edge = Self { r0: p0[0], c0: p0[1], dr, dc, inside_sign: 0.0, slope };
+        let edge = Self { r0: p0[0], c0: p0[1], dr, dc, inside_sign: 0.0, slope, clear_margin: CLEAR_MARGIN_UNIT * (1.0 + slope.abs()) };
         (edge, traversal)
     }
 
@@ -106,8 +111,12 @@ impl Triangle {
         } else {
             return None;
         };
+        let near = v.iter().flatten().all(|x| x.abs() <= CLEAR_LIMIT);
         for i in 0..3 {
             edges[i].inside_sign = traversal[i] * sign;
+            if !near {
+                edges[i].clear_margin = f64::INFINITY;
+            }
         }
         let rs = [v[0][0], v[1][0], v[2][0]];
         let cs = [v[0][1], v[1][1], v[2][1]];
@@ -175,7 +184,16 @@ impl Triangle {
                 continue;
             }
             let crossing = e.c0 + (r - e.r0) * e.slope;
-            if e.inside_sign * e.dr > 0.0 {
+            let increasing = e.inside_sign * e.dr > 0.0;
+            if let Some(k) = clear_crossing(crossing, e.clear_margin) {
+                // The inside is `c >= k + 1` (increasing) or `c <= k`: the clamps below are what
+                // the searches return for that threshold.
+                if increasing {
+                    lo = lo.max((k + 1).min(hi + 1));
+                } else {
+                    hi = hi.min(k.max(lo - 1));
+                }
+            } else if increasing {
                 // Value increases with the column: the inside is a right half-line.
                 lo = first_true_near(lo, hi, crossing, inside_at);
             } else {
@@ -191,6 +209,40 @@ impl Triangle {
 /// per-point definition that [`rasterize_triangle`] follows.
 pub fn triangle_covers_point(v: [[f64; 2]; 3], p: [f64; 2]) -> Option<[f64; 3]> {
     Triangle::new(v)?.covers(p[0], p[1])
+}
+
+/// Vertex coordinates, grid indices and crossings within this magnitude (2^20) may take the
+/// clear-crossing path.
+const CLEAR_LIMIT: f64 = (1u64 << 20) as f64;
+
+/// `clear_margin = CLEAR_MARGIN_UNIT * (1 + |slope|)`, with `CLEAR_MARGIN_UNIT = 2^-24`.
+const CLEAR_MARGIN_UNIT: f64 = 1.0 / (1u64 << 24) as f64;
+
+/// `k = floor(x)` if `x` lies more than `margin` from every integer (and within [`CLEAR_LIMIT`]).
+///
+/// Why this decides the edge test at every column without evaluating it. Take the edge's stored
+/// `r0, c0, dr != 0, dc`, `s = dc / dr`, a grid row `r` and an integer column `c`, all of
+/// magnitude at most 2^20, so every difference in the predicate is at most `L = 2^21`, and let
+/// `u = 2^-53`. The predicate's value `fl(fl(dr fl(c - c0)) - fl(dc fl(r - r0)))` has the sign
+/// of the exact `V(c) = dr (c - X)`, `X = c0 + s (r - r0)`, whenever `|V| > 2.01 u L (|dr| +
+/// |dc|)` (four roundings before the final subtraction, which cannot flip a sign), that is
+/// whenever `|c - X| > 4.02 u L (1 + |s|)`. The computed crossing `x = fl(c0 + fl(fl(r - r0)
+/// fl(s)))` is within `6.02 u L |s| + 0.51 u L` of `X`. So `|c - x| > 16 u L (1 + |s|) = 2^-28
+/// (1 + |s|)` gives the sign, for `c = k` and `k + 1` (hence, by monotonicity, for every
+/// column): the inside is `c > X`, i.e. `c >= k + 1`, or `c < X`, i.e. `c <= k`, depending on
+/// the edge's direction. The margin used, 2^-24 (1 + |slope|), is 16 times that bound.
+/// Non-finite crossings and margins (near-horizontal edges) fail the test and take the search.
+#[inline(always)]
+fn clear_crossing(x: f64, margin: f64) -> Option<i64> {
+    if !(x.abs() <= CLEAR_LIMIT) {
+        return None;
+    }
+    // Truncation, then one down for negative non-integers: floor without a libm call. `x -
+    // floor(x)` is exact for `|x| < 2^52`.
+    let t = x as i64;
+    let k = t - i64::from((t as f64) > x);
+    let frac = x - k as f64;
+    (frac > margin && frac < 1.0 - margin).then_some(k)
 }
 
 /// Smallest `c` in `[lo, hi]` with `pred(c)`, or `hi + 1` if none, for `pred` monotone
@@ -292,6 +344,15 @@ fn for_each_row_interval(tri: &Triangle, rows: usize, cols: usize, mut f: impl F
     if tri.max_r < 0.0 || tri.min_r > last_row || tri.max_c < 0.0 || tri.min_c > last_col {
         return;
     }
+    // The clear-crossing bound assumes grid indices within its limit.
+    let mut local;
+    let tri = if last_row.max(last_col) + 1.0 > CLEAR_LIMIT {
+        local = *tri;
+        local.edges.iter_mut().for_each(|e| e.clear_margin = f64::INFINITY);
+        &local
+    } else {
+        tri
+    };
     // Clamped to the grid first, so the conversions cannot saturate.
     let first_r = tri.min_r.max(0.0).ceil() as usize;
     let last_r = tri.max_r.min(last_row).floor() as usize;
@@ -580,6 +641,56 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Crossings within rounding of a column: vertices a hair off integer and half-integer
+    /// positions, so that edge lines pass within 1e-6..1e-16 cells of many centres (where the
+    /// clear-crossing path must give way to the search).
+    #[test]
+    fn near_integer_crossings_match_brute_force() {
+        let mut rng = SplitMix64::new(0x7E);
+        for _ in 0..3000 {
+            let hair = |rng: &mut SplitMix64| rng.range_f64(-1.0, 1.0) * 10f64.powi(-(6 + rng.below(11) as i32));
+            let v = [0; 3].map(|_| {
+                let base = [(rng.below(60) as f64 - 10.0) / 2.0, (rng.below(80) as f64 - 10.0) / 2.0];
+                [base[0] + hair(&mut rng), base[1] + hair(&mut rng)]
+            });
+            check_triangle(v, 23, 31);
+        }
+    }
+
+    /// Whenever the crossing is declared clear of every column, the edge test itself agrees at the
+    /// two columns around it (so, by monotonicity, at all of them); and it is declared clear for
+    /// crossings well away from a column.
+    #[test]
+    fn clear_crossings_agree_with_the_edge_test() {
+        let mut rng = SplitMix64::new(0x7F);
+        let mut clear = 0;
+        for i in 0..20_000 {
+            let scale = [2.0, 60.0, 1e4, 1e6][i % 4];
+            let v = [0; 3].map(|_| random_point(&mut rng, -scale, scale));
+            let Some(tri) = Triangle::new(v) else { continue };
+            for _ in 0..8 {
+                let r = rng.below(1 << 12) as f64;
+                for e in tri.edges.iter().filter(|e| e.dr != 0.0) {
+                    let crossing = e.c0 + (r - e.r0) * e.slope;
+                    let Some(k) = clear_crossing(crossing, e.clear_margin) else { continue };
+                    clear += 1;
+                    let t = e.row_term(r);
+                    let inside = |c: i64| e.is_inside(e.value_in_row(t, c as f64));
+                    let increasing = e.inside_sign * e.dr > 0.0;
+                    assert_eq!((inside(k), inside(k + 1)), (!increasing, increasing), "{v:?} row {r} edge {e:?}");
+                }
+            }
+        }
+        assert!(clear > 100_000, "{clear}");
+        assert_eq!(clear_crossing(3.5, 1e-9), Some(3));
+        assert_eq!(clear_crossing(-3.5, 1e-9), Some(-4));
+        assert_eq!(clear_crossing(-0.25, 1e-9), Some(-1));
+        for unclear in [3.0, -2.0, 0.0, 3.0 + 1e-12, 4.0 - 1e-12, f64::NAN, f64::INFINITY, 2e6] {
+            assert_eq!(clear_crossing(unclear, 1e-9), None, "{unclear}");
+        }
+        assert_eq!(clear_crossing(3.5, f64::INFINITY), None);
     }
 
     #[test]
