@@ -140,8 +140,18 @@ fn output<T: Table + Send + Sync + 'static>(table: &str, rows: Arc<Vec<T>>) -> T
 }
 
 fn count_rejects(counts: &mut BTreeMap<String, u64>, rejects: &[RejectRow]) {
-    for r in rejects {
-        *counts.entry(format!("rejects.{}", r.reason)).or_default() += 1;
+    count_by(counts, "rejects", rejects.iter().map(|r| r.reason.as_str()));
+}
+
+/// Adds `{prefix}.{value}` counts of `values` (tallied by borrowed value first: one key string
+/// per distinct value, not per row).
+fn count_by<'a>(counts: &mut BTreeMap<String, u64>, prefix: &str, values: impl Iterator<Item = &'a str>) {
+    let mut tally: BTreeMap<&str, u64> = BTreeMap::new();
+    for v in values {
+        *tally.entry(v).or_default() += 1;
+    }
+    for (v, n) in tally {
+        *counts.entry(format!("{prefix}.{v}")).or_default() += n;
     }
 }
 
@@ -246,9 +256,7 @@ fn run_ingest(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
     }
     counts.insert("episodes".to_string(), episodes.len() as u64);
     counts.insert("frames".to_string(), frames.len() as u64);
-    for f in &frames {
-        *counts.entry(format!("official_actions.{}", action_name(f.action))).or_default() += 1;
-    }
+    count_by(&mut counts, "official_actions", frames.iter().map(|f| action_name(f.action)));
     count_rejects(&mut counts, &rejects);
     let (episodes, frames) = (Arc::new(episodes), Arc::new(frames));
     let tables = vec![output("episodes", episodes.clone()), output("frames", frames.clone()), output("rejects/ingest", Arc::new(rejects))];
@@ -293,9 +301,7 @@ fn run_expand(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
     }
     let mut counts = BTreeMap::new();
     counts.insert("candidates".to_string(), slots.len() as u64);
-    for s in &slots {
-        *counts.entry(format!("candidates_by_family.{}", s.family)).or_default() += 1;
-    }
+    count_by(&mut counts, "candidates_by_family", slots.iter().map(|s| s.family.as_str()));
     count_rejects(&mut counts, &rejects);
     let slots = Arc::new(slots);
     let tables = vec![output("slots", slots.clone()), output("rejects/expand", Arc::new(rejects))];
@@ -340,13 +346,13 @@ fn run_bev(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
 // 4 geodesic
 
 /// Index ranges of consecutive rows with the same (episode, frame).
-fn frame_groups<T>(rows: &[T], key: impl Fn(&T) -> (&str, u32)) -> HashMap<(String, u32), std::ops::Range<usize>> {
+fn frame_groups<'a, T>(rows: &'a [T], key: impl Fn(&'a T) -> (&'a str, u32)) -> HashMap<(&'a str, u32), std::ops::Range<usize>> {
     let mut out = HashMap::new();
     let mut start = 0;
     for i in 1..=rows.len() {
         if i == rows.len() || key(&rows[i]) != key(&rows[start]) {
             let (e, f) = key(&rows[start]);
-            out.insert((e.to_string(), f), start..i);
+            out.insert((e, f), start..i);
             start = i;
         }
     }
@@ -366,7 +372,7 @@ fn run_geodesic(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> 
     let results: Vec<geodesic::FrameGeodesics> = bevs
         .par_iter()
         .map_init(GeodesicScratch::default, |s, b| {
-            let cands = groups.get(&(b.episode_id.clone(), b.frame_idx)).map_or(&[][..], |r| &slots[r.clone()]);
+            let cands = groups.get(&(b.episode_id.as_str(), b.frame_idx)).map_or(&[][..], |r| &slots[r.clone()]);
             let split = splits.get(b.episode_id.as_str()).copied().unwrap_or("");
             geodesic_frame(b, cands, split, cfg.expand.k_slots, &run.tables.geometry, &cfg.geodesic, s)
         })
@@ -381,11 +387,10 @@ fn run_geodesic(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> 
     }
     let mut counts = BTreeMap::from([("frames_with_unfilled_slots".to_string(), unfilled)]);
     counts.insert("slots".to_string(), geo.len() as u64);
-    for g in &geo {
-        *counts.entry(format!("slots_by_family.{}", g.family)).or_default() += 1;
-        if g.stop_snapped {
-            *counts.entry("stop_snapped".to_string()).or_default() += 1;
-        }
+    count_by(&mut counts, "slots_by_family", geo.iter().map(|g| g.family.as_str()));
+    let stop_snapped = geo.iter().filter(|g| g.stop_snapped).count() as u64;
+    if stop_snapped > 0 {
+        counts.insert("stop_snapped".to_string(), stop_snapped);
     }
     count_rejects(&mut counts, &rejects);
     let geo = Arc::new(geo);
@@ -422,28 +427,23 @@ fn run_targets(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
     let w: &ShardWork<'_> = work;
     let (geo, slots, frames) = (rows(&w.data.geodesic), rows(&w.data.slots), rows(&w.data.frames));
     let actions: HashMap<(&str, u32), u8> = frames.iter().map(|f| ((f.episode_id.as_str(), f.frame_idx), f.action)).collect();
-    let texts: HashMap<(&str, u32, u16), &str> =
-        slots.iter().map(|s| ((s.episode_id.as_str(), s.frame_idx, s.candidate), s.instruction.as_str())).collect();
+    let groups = frame_groups(slots, |s| (s.episode_id.as_str(), s.frame_idx));
     let run = w.run;
     let cfg = &run.config.get().targets;
     let targets: Vec<TargetRow> = geo
         .par_iter()
         .map(|g| {
             let action = actions.get(&(g.episode_id.as_str(), g.frame_idx)).copied().unwrap_or(0);
-            let text = texts.get(&(g.episode_id.as_str(), g.frame_idx, g.candidate)).copied().unwrap_or("");
+            let frame_slots = groups.get(&(g.episode_id.as_str(), g.frame_idx)).map_or(&[][..], |r| &slots[r.clone()]);
+            let text = frame_slots.iter().find(|s| s.candidate == g.candidate).map_or("", |s| s.instruction.as_str());
             target_row(g, text, action, &run.tables.geometry, cfg)
         })
         .collect();
     let mut counts = BTreeMap::from([("targets".to_string(), targets.len() as u64)]);
-    for t in &targets {
-        let key = match t.action {
-            Some(a) => format!("actions.{}", action_name(a)),
-            None => "actions.none".to_string(),
-        };
-        *counts.entry(key).or_default() += 1;
-        if !t.training_eligible {
-            *counts.entry("targets_not_eligible".to_string()).or_default() += 1;
-        }
+    count_by(&mut counts, "actions", targets.iter().map(|t| t.action.map_or("none", action_name)));
+    let not_eligible = targets.iter().filter(|t| !t.training_eligible).count() as u64;
+    if not_eligible > 0 {
+        counts.insert("targets_not_eligible".to_string(), not_eligible);
     }
     Ok(StageOutput { tables: vec![output("targets", Arc::new(targets))], counts })
 }

@@ -115,6 +115,7 @@ pub struct BevScratch {
     eff: Vec<bool>,
     not_eff: Vec<bool>,
     tris: Vec<u32>,
+    tri_seen: Vec<bool>,
     edt: Edt,
 }
 
@@ -176,7 +177,8 @@ fn rasterize_free(pose: &Pose, nav: &NavIndex, ctx: &BevContext, s: &mut BevScra
     s.free.clear();
     s.free.resize(g.cells(), false);
     let (lo, hi) = raster_world_box(pose, g);
-    nav.triangles_in_box(lo, hi, &mut s.tris);
+    // Unsorted: M_free is a union (every triangle only sets cells), so the order is immaterial.
+    nav.triangles_in_box(lo, hi, &mut s.tris, &mut s.tri_seen);
     let floor_y = pose.position[1];
     let tol = ctx.cfg.height_tolerance_m;
     let inv_res = 1.0 / g.res_m;

@@ -64,21 +64,30 @@ impl NavIndex {
         self.items = items;
     }
 
-    /// Indices of triangles whose bounding box may overlap the XZ box, sorted and unique.
-    pub fn triangles_in_box(&self, lo: [f64; 2], hi: [f64; 2], out: &mut Vec<u32>) {
+    /// Indices of triangles whose bounding box may overlap the XZ box, each once, unsorted (in
+    /// bucket order, then first appearance). `seen` is a reusable buffer (all false between
+    /// calls) that marks the triangles already taken.
+    pub fn triangles_in_box(&self, lo: [f64; 2], hi: [f64; 2], out: &mut Vec<u32>, seen: &mut Vec<bool>) {
         out.clear();
         if self.triangles.is_empty() {
             return;
         }
+        seen.resize(self.triangles.len(), false);
         let (a, b) = self.bucket_range(lo, hi);
         for z in a[1]..=b[1] {
             for x in a[0]..=b[0] {
                 let i = z * self.nx + x;
-                out.extend_from_slice(&self.items[self.starts[i] as usize..self.starts[i + 1] as usize]);
+                for &t in &self.items[self.starts[i] as usize..self.starts[i + 1] as usize] {
+                    if let Some(taken) = seen.get_mut(t as usize).filter(|taken| !**taken) {
+                        *taken = true;
+                        out.push(t);
+                    }
+                }
             }
         }
-        out.sort_unstable();
-        out.dedup();
+        for &t in out.iter() {
+            seen[t as usize] = false;
+        }
     }
 
     /// The navmesh height at (x, z) nearest to `near_y` among triangles whose height there is
@@ -147,8 +156,14 @@ mod tests {
         assert_eq!(idx.height_near(1.0, 3.0, 2.9, 0.5), None, "upper floor covers only one triangle");
         assert!(!idx.is_navigable(5.0, 1.0, 0.0, 0.5));
         assert!(idx.is_navigable(2.0, 2.0, 0.0, 0.5), "a point on the shared diagonal");
-        let mut out = Vec::new();
-        idx.triangles_in_box([0.0, 0.0], [0.5, 0.5], &mut out);
+        let (mut out, mut seen) = (Vec::new(), Vec::new());
+        idx.triangles_in_box([0.0, 0.0], [0.5, 0.5], &mut out, &mut seen);
+        out.sort_unstable();
+        assert_eq!(out, vec![0, 1, 2]);
+        assert!(seen.iter().all(|&s| !s), "the buffer is clear again");
+        // A box over many buckets lists each triangle once.
+        idx.triangles_in_box([-1.0, -1.0], [5.0, 5.0], &mut out, &mut seen);
+        out.sort_unstable();
         assert_eq!(out, vec![0, 1, 2]);
     }
 }
