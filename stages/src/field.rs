@@ -91,7 +91,7 @@ pub struct FieldScratch {
 /// the two reachable neighbours (`scale` = 1 / (2 res)), one-sided with the cell itself where
 /// one neighbour is reachable (1 / res), and `scale` = 0 where none is (the predecessor
 /// direction is used instead).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct Stencil {
     row: [u32; 2],
     col: [u32; 2],
@@ -119,9 +119,7 @@ impl FieldScratch {
         let mut escape_f16 = vec![f16::ZERO; escape.len()];
         escape_f16.convert_from_f32_slice(&escape);
         (self.escape, self.escape_f16) = (Arc::new(escape), Arc::new(escape_f16));
-        self.stencils.clear();
-        let inv_res = (1.0 / g.res_m) as f32;
-        self.stencils.extend(reachable.cells().iter().map(|&i| stencil(reachable, g, i as usize, inv_res)));
+        stencils(reachable, g, (1.0 / g.res_m) as f32, &mut self.stencils);
         self.reachable = Some(reachable.clone());
     }
 
@@ -148,19 +146,37 @@ impl FieldScratch {
     }
 }
 
-fn stencil(reachable: &CellSet, g: &RasterGeometry, i: usize, inv_res: f32) -> Stencil {
-    let (r, c) = (i / g.cols, i % g.cols);
-    let at = reachable.position(i).unwrap_or(0) as u32;
-    let position = |ok: bool, j: usize| if ok { reachable.position(j).map(|p| p as u32) } else { None };
-    let axis = |prev: Option<u32>, next: Option<u32>| match (prev, next) {
+/// The stencils of the reachable cells, in the set's order. The cells are ascending, so a cell's
+/// row follows from a cursor, its own position is its index, and its column neighbours are the
+/// adjacent entries when they are the adjacent cells; only the row neighbours are looked up.
+fn stencils(reachable: &CellSet, g: &RasterGeometry, inv_res: f32, out: &mut Vec<Stencil>) {
+    let (cells, positions) = (reachable.cells(), reachable.positions());
+    let cols = g.cols;
+    let axis = |at: u32, prev: Option<u32>, next: Option<u32>| match (prev, next) {
         (Some(a), Some(b)) => ([a, b], 0.5 * inv_res),
         (None, Some(b)) => ([at, b], inv_res),
         (Some(a), None) => ([a, at], inv_res),
         (None, None) => ([at, at], 0.0),
     };
-    let (row, row_scale) = axis(position(r > 0, i.wrapping_sub(g.cols)), position(r + 1 < g.rows, i + g.cols));
-    let (col, col_scale) = axis(position(c > 0, i.wrapping_sub(1)), position(c + 1 < g.cols, i + 1));
-    Stencil { row, col, row_scale, col_scale }
+    let looked_up = |j: usize| positions.get(j).copied().filter(|&p| p != CellSet::ABSENT);
+    let (mut row_start, mut r) = (0usize, 0usize);
+    out.clear();
+    out.extend(cells.iter().enumerate().map(|(k, &i)| {
+        let i = i as usize;
+        while i >= row_start + cols {
+            row_start += cols;
+            r += 1;
+        }
+        let c = i - row_start;
+        let at = k as u32;
+        let up = if r > 0 { looked_up(i - cols) } else { None };
+        let down = if r + 1 < g.rows { looked_up(i + cols) } else { None };
+        let left = (c > 0 && k > 0 && cells[k - 1] as usize == i - 1).then(|| at - 1);
+        let right = (c + 1 < cols && cells.get(k + 1).is_some_and(|&n| n as usize == i + 1)).then_some(at + 1);
+        let (row, row_scale) = axis(at, up, down);
+        let (col, col_scale) = axis(at, left, right);
+        Stencil { row, col, row_scale, col_scale }
+    }));
 }
 
 /// The velocity field of one slot, in f32 (components interleaved (v_fwd, v_lft)); errors as
@@ -289,6 +305,46 @@ mod tests {
         assert!(err.to_string().contains("not held by one set"), "{err}");
         let other = RasterGeometry::new(2.0, 0.25, std::f64::consts::FRAC_PI_2, 2.0).unwrap();
         assert!(velocity_field(&row(&a, vec![0.25, 0.0]), &other, &cfg, &mut FieldScratch::default()).is_err());
+    }
+
+    /// The stencils from the sorted cells equal the per-cell definition (each neighbour looked
+    /// up by its raster index), on random sets including rows, columns and borders.
+    #[test]
+    fn stencils_match_their_per_cell_definition() {
+        let g = RasterGeometry::new(1.5, 0.25, std::f64::consts::FRAC_PI_2, 1.5).unwrap();
+        let inv_res = 4.0f32;
+        let mut state = 11u64;
+        let mut next = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 33) as f64 / (1u64 << 31) as f64
+        };
+        for trial in 0..300 {
+            let density = [0.05, 0.3, 0.7, 1.0][trial % 4];
+            let mask: Vec<bool> = (0..g.cells()).map(|_| next() < density).collect();
+            let set = CellSet::from_mask(&mask);
+            let mut got = Vec::new();
+            stencils(&set, &g, inv_res, &mut got);
+            let want: Vec<Stencil> = set
+                .cells()
+                .iter()
+                .map(|&i| {
+                    let i = i as usize;
+                    let (r, c) = (i / g.cols, i % g.cols);
+                    let at = set.position(i).unwrap() as u32;
+                    let pos = |ok: bool, j: usize| if ok { set.position(j).map(|p| p as u32) } else { None };
+                    let axis = |prev: Option<u32>, next: Option<u32>| match (prev, next) {
+                        (Some(a), Some(b)) => ([a, b], 0.5 * inv_res),
+                        (None, Some(b)) => ([at, b], inv_res),
+                        (Some(a), None) => ([a, at], inv_res),
+                        (None, None) => ([at, at], 0.0),
+                    };
+                    let (row, row_scale) = axis(pos(r > 0, i.wrapping_sub(g.cols)), pos(r + 1 < g.rows, i + g.cols));
+                    let (col, col_scale) = axis(pos(c > 0, i.wrapping_sub(1)), pos(c + 1 < g.cols, i + 1));
+                    Stencil { row, col, row_scale, col_scale }
+                })
+                .collect();
+            assert_eq!(got, want, "trial {trial}");
+        }
     }
 
     /// Regression: an infinite escape speed (TOML `inf`) passed validation and gave NaN fields.
