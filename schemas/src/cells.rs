@@ -12,40 +12,48 @@ use std::sync::Arc;
 
 use crate::SchemaError;
 
-/// A set of cells of a raster of `raster_cells` cells, with the position of each in the set.
+/// A set of cells of a raster of `raster_cells` cells, with the position of each in the set: the
+/// ascending cells, and a bit per raster cell with the count of set cells before each 64-cell
+/// word (a rank structure: a raster-sized map of positions would be 32 times larger, and it is
+/// built once per frame).
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct CellSet {
     /// Row-major raster indices, ascending.
     cells: Vec<u32>,
-    /// Per raster cell, its position in `cells`, or [`CellSet::ABSENT`].
-    positions: Vec<u32>,
+    /// Bit `i % 64` of word `i / 64`: cell `i` is in the set.
+    bits: Vec<u64>,
+    /// Per word, the number of set cells in the words before it.
+    ranks: Vec<u32>,
+    raster_cells: usize,
 }
 
 impl CellSet {
-    /// The position of a cell outside the set.
-    pub const ABSENT: u32 = u32::MAX;
-
     /// The cells where `mask` is true.
     pub fn from_mask(mask: &[bool]) -> Self {
-        let mut cells = Vec::new();
-        let positions = mask
-            .iter()
-            .enumerate()
-            .map(|(i, &inside)| {
-                if inside {
-                    cells.push(i as u32);
-                    (cells.len() - 1) as u32
-                } else {
-                    Self::ABSENT
-                }
-            })
-            .collect();
-        Self { cells, positions }
+        let words = mask.len().div_ceil(64);
+        let (mut bits, mut ranks) = (Vec::with_capacity(words), Vec::with_capacity(words));
+        let mut count = 0u32;
+        for chunk in mask.chunks(64) {
+            let word = chunk.iter().enumerate().fold(0u64, |w, (b, &inside)| w | u64::from(inside) << b);
+            bits.push(word);
+            ranks.push(count);
+            count += word.count_ones();
+        }
+        let mut cells = Vec::with_capacity(count as usize);
+        for (w, &word) in bits.iter().enumerate() {
+            let mut rest = word;
+            while rest != 0 {
+                cells.push((w * 64) as u32 + rest.trailing_zeros());
+                rest &= rest - 1;
+            }
+        }
+        Self { cells, bits, ranks, raster_cells: mask.len() }
     }
 
     /// The empty set of a raster of `raster_cells` cells.
     pub fn empty(raster_cells: usize) -> Self {
-        Self { cells: Vec::new(), positions: vec![Self::ABSENT; raster_cells] }
+        let words = raster_cells.div_ceil(64);
+        Self { cells: Vec::new(), bits: vec![0; words], ranks: vec![0; words], raster_cells }
     }
 
     /// The cells, ascending.
@@ -54,15 +62,21 @@ impl CellSet {
         &self.cells
     }
 
-    /// Per raster cell, its position in [`CellSet::cells`] or [`CellSet::ABSENT`].
     #[inline]
-    pub fn positions(&self) -> &[u32] {
-        &self.positions
+    pub fn contains(&self, cell: usize) -> bool {
+        self.bits.get(cell / 64).is_some_and(|&word| word >> (cell % 64) & 1 == 1)
     }
 
+    /// The position of `cell` in [`CellSet::cells`], if it is in the set.
     #[inline]
     pub fn position(&self, cell: usize) -> Option<usize> {
-        self.positions.get(cell).filter(|&&p| p != Self::ABSENT).map(|&p| p as usize)
+        let (w, b) = (cell / 64, cell % 64);
+        let word = *self.bits.get(w)?;
+        if word >> b & 1 == 0 {
+            return None;
+        }
+        let before = (word & ((1u64 << b) - 1)).count_ones();
+        self.ranks.get(w).map(|&rank| (rank + before) as usize)
     }
 
     #[inline]
@@ -77,7 +91,7 @@ impl CellSet {
     /// Size of the raster the set is a subset of.
     #[inline]
     pub fn raster_cells(&self) -> usize {
-        self.positions.len()
+        self.raster_cells
     }
 }
 
@@ -140,7 +154,7 @@ impl<T: Copy> CellValues<T> {
         if dense.len() != cells.raster_cells() {
             return Err(SchemaError::Shape { column: column.to_string(), expected: cells.raster_cells(), got: dense.len() });
         }
-        if let Some(i) = cells.positions().iter().zip(dense).position(|(&p, &x)| p == CellSet::ABSENT && x != fill) {
+        if let Some(i) = dense.iter().enumerate().position(|(i, &x)| x != fill && !cells.contains(i)) {
             return Err(SchemaError::Invalid(format!("{column}: cell {i} holds {:?} where {fill:?} is expected", dense[i])));
         }
         let values = cells.cells().iter().map(|&c| dense[c as usize]).collect();
@@ -234,8 +248,27 @@ mod tests {
         let s = set(&[0, 1, 1, 0, 1]);
         assert_eq!(s.cells(), &[1, 2, 4]);
         assert_eq!((0..6).map(|c| s.position(c)).collect::<Vec<_>>(), [None, Some(0), Some(1), None, Some(2), None]);
+        assert_eq!((0..6).map(|c| s.contains(c)).collect::<Vec<_>>(), [false, true, true, false, true, false]);
         assert_eq!((s.len(), s.raster_cells()), (3, 5));
         assert!(CellSet::empty(4).is_empty());
+    }
+
+    /// Positions across many 64-cell words agree with counting the mask, on and off the set.
+    #[test]
+    fn positions_over_many_words_count_the_mask() {
+        for n in [0usize, 1, 63, 64, 65, 200, 1000] {
+            let mask: Vec<bool> = (0..n).map(|i| (i * 7 + i / 5) % 3 == 0 || i % 64 == 63).collect();
+            let s = CellSet::from_mask(&mask);
+            let want_cells: Vec<u32> = (0..n as u32).filter(|&i| mask[i as usize]).collect();
+            assert_eq!(s.cells(), want_cells.as_slice());
+            for i in 0..n + 70 {
+                let want = mask.get(i).copied().unwrap_or(false).then(|| mask[..i].iter().filter(|&&m| m).count());
+                assert_eq!(s.position(i), want, "n {n} cell {i}");
+                assert_eq!(s.contains(i), want.is_some());
+            }
+            assert_eq!(s, CellSet::from_mask(&mask));
+            assert_eq!(CellSet::empty(n), CellSet::from_mask(&vec![false; n]));
+        }
     }
 
     #[test]

@@ -575,7 +575,7 @@ impl Table for GeodesicRow {
             // The slots of a frame come one after the other and share their reachable set.
             let finite: Vec<bool> = d_w.iter().map(|d| d.is_finite()).collect();
             let reachable = match previous.take() {
-                Some(set) if set.positions().iter().zip(&finite).all(|(&p, &f)| (p != CellSet::ABSENT) == f) => set,
+                Some(set) if set.raster_cells() == finite.len() && finite.iter().enumerate().all(|(i, &f)| set.contains(i) == f) => set,
                 _ => Arc::new(CellSet::from_mask(&finite)),
             };
             if reachable.len() != rc.value(i) as usize {

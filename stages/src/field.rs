@@ -108,7 +108,10 @@ impl FieldScratch {
             self.cell_row_col.extend((0..g.rows).flat_map(|r| (0..g.cols).map(move |c| [r as u16, c as u16])));
         }
         self.reach.clear();
-        self.reach.extend(reachable.positions().iter().map(|&p| p != CellSet::ABSENT));
+        self.reach.resize(n, false);
+        for &c in reachable.cells() {
+            self.reach[c as usize] = true;
+        }
         self.nearest.resize(n, u32::MAX);
         self.dist.resize(n, 0.0);
         self.edt.run(&self.reach, g.rows, g.cols, &mut self.dist, Some(&mut self.nearest));
@@ -150,7 +153,7 @@ impl FieldScratch {
 /// row follows from a cursor, its own position is its index, and its column neighbours are the
 /// adjacent entries when they are the adjacent cells; only the row neighbours are looked up.
 fn stencils(reachable: &CellSet, g: &RasterGeometry, inv_res: f32, out: &mut Vec<Stencil>) {
-    let (cells, positions) = (reachable.cells(), reachable.positions());
+    let cells = reachable.cells();
     let cols = g.cols;
     let axis = |at: u32, prev: Option<u32>, next: Option<u32>| match (prev, next) {
         (Some(a), Some(b)) => ([a, b], 0.5 * inv_res),
@@ -158,7 +161,7 @@ fn stencils(reachable: &CellSet, g: &RasterGeometry, inv_res: f32, out: &mut Vec
         (Some(a), None) => ([a, at], inv_res),
         (None, None) => ([at, at], 0.0),
     };
-    let looked_up = |j: usize| positions.get(j).copied().filter(|&p| p != CellSet::ABSENT);
+    let looked_up = |j: usize| reachable.position(j).map(|p| p as u32);
     let (mut row_start, mut r) = (0usize, 0usize);
     out.clear();
     out.extend(cells.iter().enumerate().map(|(k, &i)| {
