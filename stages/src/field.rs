@@ -150,8 +150,9 @@ impl FieldScratch {
 }
 
 /// The stencils of the reachable cells, in the set's order. The cells are ascending, so a cell's
-/// row follows from a cursor, its own position is its index, and its column neighbours are the
-/// adjacent entries when they are the adjacent cells; only the row neighbours are looked up.
+/// row follows from a cursor, its own position is its index, its column neighbours are the
+/// adjacent entries when they are the adjacent cells, and its row neighbours are found by two
+/// more cursors that move forward with it (no lookups).
 fn stencils(reachable: &CellSet, g: &RasterGeometry, inv_res: f32, out: &mut Vec<Stencil>) {
     let cells = reachable.cells();
     let cols = g.cols;
@@ -161,8 +162,16 @@ fn stencils(reachable: &CellSet, g: &RasterGeometry, inv_res: f32, out: &mut Vec
         (Some(a), None) => ([a, at], inv_res),
         (None, None) => ([at, at], 0.0),
     };
-    let looked_up = |j: usize| reachable.position(j).map(|p| p as u32);
+    // The position of `target` if it is a cell, with `cursor` moved to the first cell >= it
+    // (targets only grow, so each cursor passes over the cells once).
+    let seek = |cursor: &mut usize, target: usize| {
+        while cells.get(*cursor).is_some_and(|&c| (c as usize) < target) {
+            *cursor += 1;
+        }
+        cells.get(*cursor).is_some_and(|&c| c as usize == target).then_some(*cursor as u32)
+    };
     let (mut row_start, mut r) = (0usize, 0usize);
+    let (mut up_cursor, mut down_cursor) = (0usize, 0usize);
     out.clear();
     out.extend(cells.iter().enumerate().map(|(k, &i)| {
         let i = i as usize;
@@ -172,8 +181,8 @@ fn stencils(reachable: &CellSet, g: &RasterGeometry, inv_res: f32, out: &mut Vec
         }
         let c = i - row_start;
         let at = k as u32;
-        let up = if r > 0 { looked_up(i - cols) } else { None };
-        let down = if r + 1 < g.rows { looked_up(i + cols) } else { None };
+        let up = if r > 0 { seek(&mut up_cursor, i - cols) } else { None };
+        let down = if r + 1 < g.rows { seek(&mut down_cursor, i + cols) } else { None };
         let left = (c > 0 && k > 0 && cells[k - 1] as usize == i - 1).then(|| at - 1);
         let right = (c + 1 < cols && cells.get(k + 1).is_some_and(|&n| n as usize == i + 1)).then_some(at + 1);
         let (row, row_scale) = axis(at, up, down);
