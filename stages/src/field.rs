@@ -232,20 +232,25 @@ fn fill_reachable_values(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfi
     let eps = cfg.epsilon as f32;
     let (d_w, d_m, pred) = (geo.d_w.values(), geo.d_m.values(), geo.pred.values());
     let at = |j: u32| d_w.get(j as usize).copied().unwrap_or(0.0);
+    // Sized once and written in place: an `extend` from a flattened iterator would check the
+    // capacity per value. `d_m` and `pred` are on the stencils' set (`check_rasters`).
     s.reachable_v.clear();
-    s.reachable_v.extend(s.stencils.iter().enumerate().flat_map(|(k, st)| {
+    s.reachable_v.resize(2 * s.stencils.len(), 0.0);
+    let cells = s.stencils.iter().zip(d_m).zip(pred);
+    for (((st, &d_m), &pred), out) in cells.zip(s.reachable_v.chunks_exact_mut(2)) {
         let gx = geo.w_g * ((at(st.row[1]) - at(st.row[0])) * st.row_scale);
         let gy = geo.w_g * ((at(st.col[1]) - at(st.col[0])) * st.col_scale);
         let norm = (gx * gx + gy * gy).sqrt();
         let u = if st.row_scale == 0.0 || st.col_scale == 0.0 || norm <= eps {
-            predecessor_direction(pred.get(k).copied().unwrap_or(PRED_NONE))
+            predecessor_direction(pred)
         } else {
             let inv = -1.0 / (norm + eps);
             [gx * inv, gy * inv]
         };
-        let scale = d_m.get(k).copied().unwrap_or(0.0) * inv_norm;
-        [scale * u[0], scale * u[1]]
-    }));
+        let scale = d_m * inv_norm;
+        out[0] = scale * u[0];
+        out[1] = scale * u[1];
+    }
 }
 
 /// Unit step from a cell toward its predecessor, as (v_fwd, v_lft); zero at the goal.
