@@ -74,13 +74,14 @@ impl BevConfig {
     }
 }
 
-/// Per-run precomputation: for every cell, whether it lies in the sector, its range and the
-/// image column that sees it.
+/// Per-run precomputation: the cells that lie in the sector (as runs of row-major indices), and
+/// for every cell its range and the image column that sees it.
 pub struct BevContext {
     pub geometry: RasterGeometry,
     pub camera: Camera,
     pub cfg: BevConfig,
-    in_sector: Vec<bool>,
+    /// Maximal runs `start..end` of consecutive in-sector cells, ascending.
+    sector_runs: Vec<std::ops::Range<usize>>,
     range_m: Vec<f32>,
     column: Vec<u16>,
 }
@@ -102,7 +103,7 @@ impl BevContext {
                 column[i] = camera.column_of_bearing(theta) as u16;
             }
         }
-        Self { geometry, camera, cfg, in_sector, range_m, column }
+        Self { geometry, camera, cfg, sector_runs: true_runs(&in_sector), range_m, column }
     }
 }
 
@@ -294,18 +295,38 @@ pub fn column_free_ranges(depth_mm: &[u16], ctx: &BevContext) -> Vec<f64> {
         .collect()
 }
 
+/// The maximal runs of true values of `mask`, ascending.
+fn true_runs(mask: &[bool]) -> Vec<std::ops::Range<usize>> {
+    let mut runs = Vec::new();
+    let mut start = None;
+    for (i, &m) in mask.iter().chain([&false]).enumerate() {
+        match (m, start) {
+            (true, None) => start = Some(i),
+            (false, Some(s)) => {
+                runs.push(s..i);
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    runs
+}
+
 /// M_vis: in-sector cells within their column's free range plus margin, then dilated.
 fn mark_visible(free_range: &[f64], ctx: &BevContext, s: &mut BevScratch) {
     let g = &ctx.geometry;
     let n = g.cells();
     let margin = ctx.cfg.visibility_margin_m;
     let limits: Vec<f64> = free_range.iter().map(|r| r + margin).collect();
-    let cells = ctx.in_sector.iter().zip(&ctx.range_m).zip(&ctx.column);
     s.vis.clear();
-    s.vis.extend(cells.map(|((&in_sector, &range), &column)| {
-        // Most of the raster is outside the sector: the short circuit skips their lookups.
-        in_sector && limits.get(usize::from(column)).is_some_and(|&limit| f64::from(range) <= limit)
-    }));
+    s.vis.resize(n, false);
+    // Only the sector's cells are tested (most of the raster lies outside it).
+    for run in &ctx.sector_runs {
+        let cells = s.vis[run.clone()].iter_mut().zip(&ctx.range_m[run.clone()]).zip(&ctx.column[run.clone()]);
+        for ((vis, &range), &column) in cells {
+            *vis = limits.get(usize::from(column)).is_some_and(|&limit| f64::from(range) <= limit);
+        }
+    }
     for _ in 0..ctx.cfg.visibility_dilation_cells {
         s.vis_dilated.resize(n, false);
         dilate8(&s.vis, g.rows, g.cols, &mut s.vis_dilated);
@@ -332,4 +353,19 @@ pub fn agent_cell(eff: &[bool], g: &RasterGeometry, search_m: f64) -> Option<(us
         }
     }
     best.map(|(_, r, c)| (r, c))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn true_runs_are_the_maximal_runs() {
+        let mask = |bits: &str| bits.chars().map(|c| c == '1').collect::<Vec<bool>>();
+        assert_eq!(true_runs(&mask("")), Vec::<std::ops::Range<usize>>::new());
+        assert_eq!(true_runs(&mask("000")), vec![]);
+        assert_eq!(true_runs(&mask("111")), vec![0..3]);
+        assert_eq!(true_runs(&mask("0110100111")), vec![1..3, 4..5, 7..10]);
+        assert_eq!(true_runs(&mask("1")), vec![0..1]);
+    }
 }
