@@ -53,7 +53,10 @@ impl Edge {
         let (p0, p1, traversal) = if (a[0], a[1]) <= (b[0], b[1]) { (a, b, 1.0) } else { (b, a, -1.0) };
         let (dr, dc) = (p1[0] - p0[0], p1[1] - p0[1]);
         let slope = if dr == 0.0 { 0.0 } else { dc / dr };
-        let edge = Self { r0: p0[0], c0: p0[1], dr, dc, inside_sign: 0.0, slope, clear_margin: CLEAR_MARGIN_UNIT * (1.0 + slope.abs()) };
+        // Edges this steep in f64 terms (`|dr|` below 2^-900) always search: see `clear_crossing`
+        // on underflow.
+        let clear_margin = if dr.abs() >= CLEAR_MIN_DR { CLEAR_MARGIN_UNIT * (1.0 + slope.abs()) } else { f64::INFINITY };
+        let edge = Self { r0: p0[0], c0: p0[1], dr, dc, inside_sign: 0.0, slope, clear_margin };
         (edge, traversal)
     }
 
@@ -218,27 +221,36 @@ const CLEAR_LIMIT: f64 = (1u64 << 20) as f64;
 /// `clear_margin = CLEAR_MARGIN_UNIT * (1 + |slope|)`, with `CLEAR_MARGIN_UNIT = 2^-24`.
 const CLEAR_MARGIN_UNIT: f64 = 1.0 / (1u64 << 24) as f64;
 
+/// Edges with `|dr|` below this (2^-900: biased exponent 1023 - 900) never take the
+/// clear-crossing path.
+const CLEAR_MIN_DR: f64 = f64::from_bits(123 << 52);
+
 /// `k = floor(x)` if `x` lies more than `margin` from every integer (and within [`CLEAR_LIMIT`]).
 ///
 /// Why this decides the edge test at every column without evaluating it. Take the edge's stored
-/// `r0, c0, dr != 0, dc`, `s = dc / dr`, a grid row `r` and an integer column `c`, all of
-/// magnitude at most 2^20, so every difference in the predicate is at most `L = 2^21`, and let
-/// `u = 2^-53`. The predicate's value `fl(fl(dr fl(c - c0)) - fl(dc fl(r - r0)))` has the sign
-/// of the exact `V(c) = dr (c - X)`, `X = c0 + s (r - r0)`, whenever `|V| > 2.01 u L (|dr| +
-/// |dc|)` (four roundings before the final subtraction, which cannot flip a sign), that is
-/// whenever `|c - X| > 4.02 u L (1 + |s|)`. The computed crossing `x = fl(c0 + fl(fl(r - r0)
-/// fl(s)))` is within `6.02 u L |s| + 0.51 u L` of `X`. So `|c - x| > 16 u L (1 + |s|) = 2^-28
-/// (1 + |s|)` gives the sign, for `c = k` and `k + 1` (hence, by monotonicity, for every
-/// column): the inside is `c > X`, i.e. `c >= k + 1`, or `c < X`, i.e. `c <= k`, depending on
-/// the edge's direction. The margin used, 2^-24 (1 + |slope|), is 16 times that bound.
-/// Non-finite crossings and margins (near-horizontal edges) fail the test and take the search.
+/// `r0, c0, dr != 0, dc`, `s = dc / dr`, a grid row `r` and the integer columns `c = k, k + 1`:
+/// vertex coordinates, rows and `x` are at most 2^20 in magnitude (so `|c|` at most 2^20 + 1),
+/// every difference in the predicate is at most `L = 2^21` (give or take the 1, which the slack
+/// below absorbs), and let `u = 2^-53`. The predicate's value `fl(fl(dr fl(c - c0)) - fl(dc
+/// fl(r - r0)))` has the sign of the exact `V(c) = dr (c - X)`, `X = c0 + s (r - r0)`, whenever
+/// `|V| > 2.01 u L (|dr| + |dc|) + 2^-1073` (four relative roundings before the final
+/// subtraction, which cannot flip a sign, plus the absolute error of a product that underflows
+/// into the subnormals), that is whenever `|c - X| > 4.02 u L (1 + |s|)` once `|dr| >= 2^-900`
+/// makes the absolute term negligible (smaller `|dr|` never take this path). The computed
+/// crossing `x = fl(c0 + fl(fl(r - r0) fl(s)))` is within `6.02 u L |s| + 0.51 u L` of `X`. So
+/// `|c - x| > 16 u L (1 + |s|) = 2^-28 (1 + |s|)` gives the sign at `c = k` and `k + 1` (hence,
+/// by monotonicity, at every column): the inside is `c > X`, i.e. `c >= k + 1`, or `c < X`,
+/// i.e. `c <= k`, depending on the edge's direction. The margin used, 2^-24 (1 + |slope|), is
+/// 16 times that bound. Non-finite crossings and margins (near-horizontal edges) fail the test
+/// and take the search.
 #[inline(always)]
 fn clear_crossing(x: f64, margin: f64) -> Option<i64> {
     if !(x.abs() <= CLEAR_LIMIT) {
         return None;
     }
     // Truncation, then one down for negative non-integers: floor without a libm call. `x -
-    // floor(x)` is exact for `|x| < 2^52`.
+    // floor(x)` is exact for `x >= 0` and `x <= -1`, and within 2^-53 for `x` in (-1, 0),
+    // far inside any margin.
     let t = x as i64;
     let k = t - i64::from((t as f64) > x);
     let frac = x - k as f64;
@@ -691,6 +703,70 @@ mod tests {
             assert_eq!(clear_crossing(unclear, 1e-9), None, "{unclear}");
         }
         assert_eq!(clear_crossing(3.5, f64::INFINITY), None);
+    }
+
+    /// The regime where the margin is tight: vertices, rows and crossings up to the 2^20 limit,
+    /// slopes up to 2^24, crossings placed 2^-60..2^-2 from a column. Every "clear" verdict must
+    /// agree with the edge test; and the limit itself: the constants are what the doc derives
+    /// from, and 2^-900 is the smallest `|dr|` let through.
+    #[test]
+    fn clear_crossings_agree_at_the_limits() {
+        let mut rng = SplitMix64::new(0x80);
+        let pow2 = |rng: &mut SplitMix64, lo: i32, hi: i32| {
+            let sign = if rng.chance(0.5) { -1.0 } else { 1.0 };
+            sign * (1.0 + rng.next_f64()) * 2f64.powi(lo + rng.below((hi - lo + 1) as usize) as i32)
+        };
+        let mut clear = 0;
+        for _ in 0..300_000 {
+            let (r0, r) = (rng.range_f64(-CLEAR_LIMIT, CLEAR_LIMIT), rng.below(1 << 20) as f64);
+            let (dr, slope) = (pow2(&mut rng, -30, 21), pow2(&mut rng, -40, 24));
+            let column = rng.below(1 << 21) as f64 - CLEAR_LIMIT;
+            let c0 = column + pow2(&mut rng, -60, -2) - (r - r0) * slope;
+            let (p0, p1) = ([r0, c0], [r0 + dr, c0 + slope * dr]);
+            if !p0.iter().chain(&p1).all(|x| x.abs() <= CLEAR_LIMIT) {
+                continue;
+            }
+            let (mut e, _) = Edge::canonical(p0, p1);
+            e.inside_sign = if rng.chance(0.5) { 1.0 } else { -1.0 };
+            let Some(k) = clear_crossing(e.c0 + (r - e.r0) * e.slope, e.clear_margin) else { continue };
+            clear += 1;
+            let t = e.row_term(r);
+            let inside = |c: i64| e.is_inside(e.value_in_row(t, c as f64));
+            let increasing = e.inside_sign * e.dr > 0.0;
+            assert_eq!((inside(k), inside(k + 1)), (!increasing, increasing), "{e:?} row {r}");
+        }
+        assert!(clear > 100_000, "{clear}");
+        assert_eq!((CLEAR_LIMIT, CLEAR_MARGIN_UNIT, CLEAR_MIN_DR), (2f64.powi(20), 2f64.powi(-24), 2f64.powi(-900)));
+        let steep = Edge::canonical([0.0, 0.0], [2f64.powi(-901), 3.0]).0;
+        assert_eq!(steep.clear_margin, f64::INFINITY);
+    }
+
+    /// Beyond the limits (a row longer than 2^20 cells, vertices beyond 2^20) the search alone
+    /// decides, and still agrees with the per-cell predicate.
+    #[test]
+    fn rows_and_vertices_beyond_the_clear_limit_match_brute_force() {
+        let cols = (1usize << 20) + 9;
+        let mut rng = SplitMix64::new(0x81);
+        for _ in 0..20 {
+            let v = [0; 3].map(|_| [rng.range_f64(-3.0, 4.0), rng.range_f64(-8.0, cols as f64 + 8.0)]);
+            let mut spans = Vec::new();
+            triangle_row_spans(v, 2, cols, |r, lo, hi| spans.push((r, lo, hi)));
+            let mut want = Vec::new();
+            for r in 0..2usize {
+                let covered: Vec<usize> = (0..cols).filter(|&c| triangle_covers_point(v, [r as f64, c as f64]).is_some()).collect();
+                if let (Some(&lo), Some(&hi)) = (covered.first(), covered.last()) {
+                    assert_eq!(hi + 1 - lo, covered.len(), "one interval per row");
+                    want.push((r, lo, hi));
+                }
+            }
+            assert_eq!(spans, want, "{v:?}");
+        }
+        for scale in [2f64.powi(21), 1e9] {
+            for _ in 0..200 {
+                let v = [0; 3].map(|_| random_point(&mut rng, -scale, scale));
+                check_triangle(v, 9, 13);
+            }
+        }
     }
 
     #[test]

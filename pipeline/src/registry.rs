@@ -345,14 +345,16 @@ fn run_bev(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
 // ---------------------------------------------------------------------------------------------
 // 4 geodesic
 
-/// Index ranges of consecutive rows with the same (episode, frame).
+/// Index ranges of consecutive rows with the same (episode, frame); each frame's rows are
+/// contiguous (stages write them frame by frame).
 fn frame_groups<'a, T>(rows: &'a [T], key: impl Fn(&'a T) -> (&'a str, u32)) -> HashMap<(&'a str, u32), std::ops::Range<usize>> {
     let mut out = HashMap::new();
     let mut start = 0;
     for i in 1..=rows.len() {
         if i == rows.len() || key(&rows[i]) != key(&rows[start]) {
             let (e, f) = key(&rows[start]);
-            out.insert((e, f), start..i);
+            let earlier = out.insert((e, f), start..i);
+            debug_assert!(earlier.is_none(), "rows of frame {e} {f} are not contiguous");
             start = i;
         }
     }
@@ -446,4 +448,27 @@ fn run_targets(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
         counts.insert("targets_not_eligible".to_string(), not_eligible);
     }
     Ok(StageOutput { tables: vec![output("targets", Arc::new(targets))], counts })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_by_value_add_up_under_their_prefix() {
+        let mut counts = BTreeMap::from([("rejects.a".to_string(), 2u64), ("other".to_string(), 7)]);
+        count_by(&mut counts, "rejects", ["b", "a", "b", "b"].into_iter());
+        count_by(&mut counts, "empty", std::iter::empty());
+        let want = BTreeMap::from([("other".to_string(), 7u64), ("rejects.a".to_string(), 3), ("rejects.b".to_string(), 3)]);
+        assert_eq!(counts, want);
+    }
+
+    #[test]
+    fn frame_groups_are_the_runs_of_equal_keys() {
+        let rows = [("e1", 0u32), ("e1", 0), ("e1", 1), ("e2", 0), ("e2", 0), ("e2", 0)];
+        let groups = frame_groups(&rows, |r| (r.0, r.1));
+        let want = HashMap::from([(("e1", 0u32), 0..2), (("e1", 1), 2..3), (("e2", 0), 3..6)]);
+        assert_eq!(groups, want);
+        assert!(frame_groups(&[] as &[(&str, u32)], |r| (r.0, r.1)).is_empty());
+    }
 }

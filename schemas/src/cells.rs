@@ -14,8 +14,8 @@ use crate::SchemaError;
 
 /// A set of cells of a raster of `raster_cells` cells, with the position of each in the set: the
 /// ascending cells, and a bit per raster cell with the count of set cells before each 64-cell
-/// word (a rank structure: a raster-sized map of positions would be 32 times larger, and it is
-/// built once per frame).
+/// word (a rank structure: a raster-sized map of u32 positions would be about 20 times larger,
+/// and a set is built once per frame).
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct CellSet {
     /// Row-major raster indices, ascending.

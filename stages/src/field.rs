@@ -234,6 +234,7 @@ fn fill_reachable_values(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfi
     let at = |j: u32| d_w.get(j as usize).copied().unwrap_or(0.0);
     // Sized once and written in place: an `extend` from a flattened iterator would check the
     // capacity per value. `d_m` and `pred` are on the stencils' set (`check_rasters`).
+    debug_assert!(d_m.len() == s.stencils.len() && pred.len() == s.stencils.len(), "rasters off the stencils' set");
     s.reachable_v.clear();
     s.reachable_v.resize(2 * s.stencils.len(), 0.0);
     let cells = s.stencils.iter().zip(d_m).zip(pred);
