@@ -671,6 +671,18 @@ mod tests {
         }
     }
 
+    /// If the crossing of edge `e` with row `r` is declared clear, asserts that the edge test
+    /// agrees at the two columns around it (outside at `k`, inside at `k + 1` for an increasing
+    /// edge; the reverse otherwise); returns whether it was declared clear.
+    fn check_clear_verdict(e: &Edge, r: f64) -> bool {
+        let Some(k) = clear_crossing(e.c0 + (r - e.r0) * e.slope, e.clear_margin) else { return false };
+        let t = e.row_term(r);
+        let inside = |c: i64| e.is_inside(e.value_in_row(t, c as f64));
+        let increasing = e.inside_sign * e.dr > 0.0;
+        assert_eq!((inside(k), inside(k + 1)), (!increasing, increasing), "row {r} edge {e:?}");
+        true
+    }
+
     /// Whenever the crossing is declared clear of every column, the edge test itself agrees at the
     /// two columns around it (so, by monotonicity, at all of them); and it is declared clear for
     /// crossings well away from a column.
@@ -685,13 +697,7 @@ mod tests {
             for _ in 0..8 {
                 let r = rng.below(1 << 12) as f64;
                 for e in tri.edges.iter().filter(|e| e.dr != 0.0) {
-                    let crossing = e.c0 + (r - e.r0) * e.slope;
-                    let Some(k) = clear_crossing(crossing, e.clear_margin) else { continue };
-                    clear += 1;
-                    let t = e.row_term(r);
-                    let inside = |c: i64| e.is_inside(e.value_in_row(t, c as f64));
-                    let increasing = e.inside_sign * e.dr > 0.0;
-                    assert_eq!((inside(k), inside(k + 1)), (!increasing, increasing), "{v:?} row {r} edge {e:?}");
+                    clear += usize::from(check_clear_verdict(e, r));
                 }
             }
         }
@@ -728,12 +734,7 @@ mod tests {
             }
             let (mut e, _) = Edge::canonical(p0, p1);
             e.inside_sign = if rng.chance(0.5) { 1.0 } else { -1.0 };
-            let Some(k) = clear_crossing(e.c0 + (r - e.r0) * e.slope, e.clear_margin) else { continue };
-            clear += 1;
-            let t = e.row_term(r);
-            let inside = |c: i64| e.is_inside(e.value_in_row(t, c as f64));
-            let increasing = e.inside_sign * e.dr > 0.0;
-            assert_eq!((inside(k), inside(k + 1)), (!increasing, increasing), "{e:?} row {r}");
+            clear += usize::from(check_clear_verdict(&e, r));
         }
         assert!(clear > 100_000, "{clear}");
         assert_eq!((CLEAR_LIMIT, CLEAR_MARGIN_UNIT, CLEAR_MIN_DR), (2f64.powi(20), 2f64.powi(-24), 2f64.powi(-900)));

@@ -8,6 +8,8 @@ pub mod family;
 pub mod geometry;
 pub mod parquet_io;
 pub mod tables;
+#[cfg(any(test, feature = "testing"))]
+pub mod testing;
 
 pub use cells::{Background, CellSet, CellValues};
 pub use family::{Family, Side, OBJECT_ALLOW_LIST};

@@ -871,25 +871,19 @@ mod tests {
 
     fn geodesic_row(reach: &Arc<CellSet>, slot: u8, d_w: Vec<f32>, d_m_fill: f32, pred: Vec<u8>) -> GeodesicRow {
         let d_m: Vec<f32> = d_w.iter().map(|d| d * 0.5).collect();
+        let row = crate::testing::geodesic_row(reach, d_w, d_m.clone(), pred).unwrap();
         GeodesicRow {
-            episode_id: "ep".into(),
             frame_idx: 3,
             slot,
             candidate: u16::from(slot),
-            family: "anchor".into(),
-            agent_row: 0,
             agent_col: 4,
             goal_row: 1,
             goal_col: 4,
-            stop_snapped: false,
             agent_d_w: 1.0,
             agent_d_m: 0.5,
-            w_g: 1.0,
-            w_obs: 5.0,
             b_obs: 2.0,
-            d_w: CellValues::on_cells(f32::INFINITY, reach, d_w).unwrap(),
             d_m: CellValues::on_cells(d_m_fill, reach, d_m).unwrap(),
-            pred: CellValues::on_cells(PRED_NONE, reach, pred).unwrap(),
+            ..row
         }
     }
 

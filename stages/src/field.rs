@@ -298,24 +298,8 @@ mod tests {
         };
         let (a, b) = (set(&[4, 13], g.cells()), set(&[4, 5, 13], g.cells()));
         let row = |d_m_set: &Arc<CellSet>, d_m: Vec<f32>| GeodesicRow {
-            episode_id: "ep".into(),
-            frame_idx: 0,
-            slot: 0,
-            candidate: 0,
-            family: "anchor".into(),
-            agent_row: 0,
-            agent_col: 4,
-            goal_row: 1,
-            goal_col: 4,
-            stop_snapped: false,
-            agent_d_w: 1.0,
-            agent_d_m: 0.25,
-            w_g: 1.0,
-            w_obs: 5.0,
-            b_obs: 2.0,
-            d_w: CellValues::on_cells(f32::INFINITY, &a, vec![1.0, 0.0]).unwrap(),
             d_m: CellValues::on_cells(f32::INFINITY, d_m_set, d_m).unwrap(),
-            pred: CellValues::on_cells(PRED_NONE, &a, vec![0, PRED_NONE]).unwrap(),
+            ..cofls_schemas::testing::geodesic_row(&a, vec![1.0, 0.0], vec![0.25, 0.0], vec![0, PRED_NONE]).unwrap()
         };
         let cfg = FieldConfig::default();
         assert!(field_row(&row(&a, vec![0.25, 0.0]), &g, &cfg, &mut FieldScratch::default()).is_ok());

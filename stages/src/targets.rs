@@ -210,7 +210,7 @@ pub fn target_row(geo: &GeodesicRow, instruction: &str, official_action: u8, g: 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use cofls_schemas::{CellSet, CellValues};
+    use cofls_schemas::CellSet;
     use std::sync::Arc;
 
     /// Regression (review): a predecessor stepping off the raster made the walk compute
@@ -222,26 +222,11 @@ mod tests {
         let mut mask = vec![false; g.cells()];
         mask[agent] = true;
         let set = Arc::new(CellSet::from_mask(&mask));
+        // Code 4 steps to row -1.
         let geo = GeodesicRow {
-            episode_id: "ep".into(),
-            frame_idx: 0,
-            slot: 0,
-            candidate: 0,
-            family: "anchor".into(),
-            agent_row: 0,
             agent_col: g.k as u16,
-            goal_row: 0,
             goal_col: g.k as u16,
-            stop_snapped: false,
-            agent_d_w: 0.0,
-            agent_d_m: 0.0,
-            w_g: 1.0,
-            w_obs: 5.0,
-            b_obs: 1.0,
-            d_w: CellValues::on_cells(f32::INFINITY, &set, vec![0.0]).unwrap(),
-            d_m: CellValues::on_cells(f32::INFINITY, &set, vec![0.0]).unwrap(),
-            // Code 4 steps to row -1.
-            pred: CellValues::on_cells(cofls_kernels::dijkstra::PRED_NONE, &set, vec![4]).unwrap(),
+            ..cofls_schemas::testing::geodesic_row(&set, vec![0.0], vec![0.0], vec![4]).unwrap()
         };
         let pts = backtrack(&geo, &g);
         assert!(pts.iter().all(|p| p[0].abs() <= g.x_max_m && p[1].abs() <= g.x_max_m), "{pts:?}");
