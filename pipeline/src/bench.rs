@@ -28,6 +28,9 @@ pub struct BenchOptions {
     pub whole_builds: bool,
     /// Timed passes of stages 3-6 per shard (the fastest counts).
     pub rounds: usize,
+    /// A Python with numpy, scipy, pyarrow and pillow: also run the NumPy/SciPy reference of
+    /// stages 3-6 on the same frames and report the ratio (SPEC 11).
+    pub reference_python: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Default, Serialize)]
@@ -66,11 +69,26 @@ pub struct BuildRun {
     pub peak_rss_mib: f64,
 }
 
+/// The NumPy/SciPy reference of stages 3-6 against cofls on the same frames.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReferenceRun {
+    pub res_m: f64,
+    /// Retained slots of the reference (equal to cofls's when the two agree).
+    pub frame_slots: usize,
+    pub reference_frame_slots_per_s: f64,
+    /// cofls's stages 3-6 on one thread (the kernel run just before).
+    pub cofls_frame_slots_per_s: f64,
+    pub ratio: f64,
+    /// The reference's own report (per-stage seconds, the cross-check).
+    pub report: serde_json::Value,
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
     pub bundle: String,
     pub kernels: Vec<KernelRun>,
     pub builds: Vec<BuildRun>,
+    pub references: Vec<ReferenceRun>,
 }
 
 impl BenchReport {
@@ -99,6 +117,16 @@ impl BenchReport {
             ));
         }
         out.push("(stage seconds are in bench.json)".into());
+        if !self.references.is_empty() {
+            out.push("NumPy/SciPy reference of stages 3-6 on the same frames (1 thread, cross-checked against the cofls tables):".into());
+            out.push(format!("{:>6} {:>8} {:>12} {:>12} {:>7}", "res", "slots", "reference/s", "cofls/s", "ratio"));
+            for r in &self.references {
+                out.push(format!(
+                    "{:>6} {:>8} {:>12.0} {:>12.0} {:>6.1}x",
+                    r.res_m, r.frame_slots, r.reference_frame_slots_per_s, r.cofls_frame_slots_per_s, r.ratio
+                ));
+            }
+        }
         if !self.builds.is_empty() {
             out.push("whole builds (all stages, PNG decode, Parquet writing; fresh output directory):".into());
             out.push(format!("{:>6} {:>3} {:>7} {:>8} {:>9} {:>10}", "res", "thr", "frames", "wall s", "frames/s", "peak MiB"));
@@ -134,10 +162,17 @@ fn res_config(res_m: f64) -> Result<ResolvedConfig, PipelineError> {
 pub fn bench(opts: &BenchOptions) -> Result<BenchReport, PipelineError> {
     std::fs::create_dir_all(&opts.work).map_err(|e| PipelineError::io_err(e, "cannot create", &opts.work))?;
     let bundle = bench_bundle(&opts.work, opts.frames, opts.room_scale)?;
-    let mut report = BenchReport { bundle: bundle.display().to_string(), kernels: Vec::new(), builds: Vec::new() };
+    let mut report = BenchReport { bundle: bundle.display().to_string(), kernels: Vec::new(), builds: Vec::new(), references: Vec::new() };
     for &res in &opts.resolutions_m {
         for &t in &opts.threads {
             report.kernels.push(kernel_run(&bundle, &opts.work, res, t, opts.rounds)?);
+        }
+        if let Some(python) = &opts.reference_python {
+            // Right after cofls's own run, so that both see the same phase of a shared machine.
+            let cofls = report.kernels.iter().find(|k| k.res_m == res && k.threads == 1);
+            let cofls =
+                cofls.ok_or_else(|| PipelineError::Build("the reference is compared with a 1-thread run: add 1 to --threads".into()))?;
+            report.references.push(reference_run(opts, python, &bundle, res, cofls.frame_slots_per_s)?);
         }
     }
     for &res in opts.resolutions_m.iter().filter(|_| opts.whole_builds) {
@@ -246,28 +281,42 @@ fn shard_counts(w: &ShardWork<'_>) -> ShardCounts {
     ShardCounts { frames: bevs.len(), slots: geo.len(), eff_fraction_sum: bevs.iter().map(|b| f64::from(b.n_eff) / cells).sum() }
 }
 
-/// A whole `cofls build` in a child process, into a fresh output directory.
-fn build_run(opts: &BenchOptions, bundle: &Path, res_m: f64, threads: usize) -> Result<BuildRun, PipelineError> {
-    let (out, cfg_path) = build_run_paths(&opts.work, res_m, threads);
-    let _ = std::fs::remove_dir_all(&out);
-    std::fs::create_dir_all(&out).map_err(|e| PipelineError::io_err(e, "cannot create", &out))?;
-    std::fs::write(&cfg_path, res_config(res_m)?.to_toml()).map_err(|e| PipelineError::io_err(e, "cannot write", &cfg_path))?;
+/// `cofls build` of `bundle` at `res_m` in a child process into `out` (incremental if `out`
+/// holds a build), with the config written to `cfg_path`; returns the wall time.
+fn run_build(
+    opts: &BenchOptions,
+    bundle: &Path,
+    res_m: f64,
+    threads: usize,
+    out: &Path,
+    cfg_path: &Path,
+) -> Result<Duration, PipelineError> {
+    std::fs::create_dir_all(out).map_err(|e| PipelineError::io_err(e, "cannot create", out))?;
+    std::fs::write(cfg_path, res_config(res_m)?.to_toml()).map_err(|e| PipelineError::io_err(e, "cannot write", cfg_path))?;
     let start = Instant::now();
     let status = std::process::Command::new(&opts.exe)
         .args(["-q", "build", "--threads", &threads.to_string()])
         .arg("--bundle")
         .arg(bundle)
         .arg("--out")
-        .arg(&out)
+        .arg(out)
         .arg("--config")
-        .arg(&cfg_path)
+        .arg(cfg_path)
         .stdout(std::process::Stdio::null())
         .status()
         .map_err(|e| PipelineError::io_err(e, "cannot run", &opts.exe))?;
-    let wall: Duration = start.elapsed();
+    let wall = start.elapsed();
     if !status.success() {
         return Err(PipelineError::Build(format!("bench build into {} failed ({status})", out.display())));
     }
+    Ok(wall)
+}
+
+/// A whole `cofls build` in a child process, into a fresh output directory.
+fn build_run(opts: &BenchOptions, bundle: &Path, res_m: f64, threads: usize) -> Result<BuildRun, PipelineError> {
+    let (out, cfg_path) = build_run_paths(&opts.work, res_m, threads);
+    let _ = std::fs::remove_dir_all(&out);
+    let wall = run_build(opts, bundle, res_m, threads, &out, &cfg_path)?;
     let record = OutputLayout::new(&out).build_record();
     let report: serde_json::Value = std::fs::read(&record).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
     let frames = report["counts"]["frames"].as_u64().unwrap_or(0);
@@ -279,6 +328,59 @@ fn build_run(opts: &BenchOptions, bundle: &Path, res_m: f64, threads: usize) -> 
         wall_s: wall.as_secs_f64(),
         frames_per_s: frames as f64 / wall.as_secs_f64(),
         peak_rss_mib: peak,
+    })
+}
+
+/// The NumPy/SciPy reference of stages 3-6 (SPEC 11's side-by-side method), embedded so that the
+/// bench runs it from any directory.
+const REFERENCE_SCRIPT: &str = include_str!("../../tools/reference/stages_ref.py");
+
+/// Runs the reference on a build of the same bundle at `res_m` (kept up to date by an incremental
+/// build in a directory of its own, so that it is never one of another bundle or binary), with
+/// its cross-check against that build's tables; it times its stages as [`kernel_run`] does
+/// (shard by shard, inputs decoded first, each stage's fastest of `rounds`).
+fn reference_run(opts: &BenchOptions, python: &Path, bundle: &Path, res_m: f64, cofls_per_s: f64) -> Result<ReferenceRun, PipelineError> {
+    let bundle_name = bundle.file_name().map_or_else(|| "bundle".into(), |n| n.to_string_lossy().into_owned());
+    let name = format!("reference-{bundle_name}-res{res_m}");
+    let (dataset, cfg_path) = (opts.work.join(&name), opts.work.join(format!("{name}.toml")));
+    let threads = opts.threads.iter().copied().max().unwrap_or(1);
+    run_build(opts, bundle, res_m, threads, &dataset, &cfg_path)?;
+    let script = opts.work.join("stages_ref.py");
+    std::fs::write(&script, REFERENCE_SCRIPT).map_err(|e| PipelineError::io_err(e, "cannot write", &script))?;
+    let json = opts.work.join(format!("reference-res{res_m}.json"));
+    let output = std::process::Command::new(python)
+        .arg(&script)
+        .arg("--bundle")
+        .arg(bundle)
+        .arg("--dataset")
+        .arg(&dataset)
+        .arg("--json")
+        .arg(&json)
+        .arg("--check")
+        .args(["--rounds", &opts.rounds.to_string()])
+        .output()
+        .map_err(|e| PipelineError::io_err(e, "cannot run", python))?;
+    if !output.status.success() {
+        return Err(PipelineError::Build(format!(
+            "the NumPy/SciPy reference failed ({}) on {}:\n{}{}",
+            output.status,
+            dataset.display(),
+            String::from_utf8_lossy(&output.stdout),
+            String::from_utf8_lossy(&output.stderr)
+        )));
+    }
+    let bytes = std::fs::read(&json).map_err(|e| PipelineError::io_err(e, "cannot read", &json))?;
+    let report: serde_json::Value = serde_json::from_slice(&bytes)
+        .map_err(|e| PipelineError::Build(format!("reference report is not JSON ({e}): {}", json.display())))?;
+    let per_s = report["frame_slots_per_s"].as_f64().filter(|v| *v > 0.0);
+    let per_s = per_s.ok_or_else(|| PipelineError::Build(format!("reference report lacks frame_slots_per_s: {}", json.display())))?;
+    Ok(ReferenceRun {
+        res_m,
+        frame_slots: report["frame_slots"].as_u64().unwrap_or(0) as usize,
+        reference_frame_slots_per_s: per_s,
+        cofls_frame_slots_per_s: cofls_per_s,
+        ratio: cofls_per_s / per_s,
+        report,
     })
 }
 

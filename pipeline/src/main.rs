@@ -117,6 +117,10 @@ enum Command {
         /// Timed passes of stages 3-6 per shard; each stage counts with its fastest pass.
         #[arg(long, default_value_t = 3)]
         rounds: usize,
+        /// A Python interpreter with numpy, scipy, pyarrow and pillow: also run the NumPy/SciPy
+        /// reference of stages 3-6 on the same frames, cross-checked, and report the ratio.
+        #[arg(long, value_name = "PYTHON")]
+        reference: Option<PathBuf>,
     },
 }
 
@@ -223,7 +227,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(if v.ok() { ExitCode::SUCCESS } else { ExitCode::from(1) })
         }
-        Command::Bench { work, frames, threads, res, room_scale, kernels_only, rounds } => {
+        Command::Bench { work, frames, threads, res, room_scale, kernels_only, rounds, reference } => {
             let all = std::thread::available_parallelism().map_or(1, |n| n.get());
             let threads = if threads.is_empty() {
                 if all > 1 {
@@ -244,6 +248,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 exe,
                 whole_builds: !kernels_only,
                 rounds,
+                reference_python: reference,
             };
             let report = cofls_pipeline::bench::bench(&opts)?;
             for line in report.lines() {

@@ -23,6 +23,7 @@ fn bench_counts_match_a_build_and_the_report_is_consistent() {
         exe: std::path::PathBuf::new(),
         whole_builds: false,
         rounds: 2,
+        reference_python: None,
     };
     let report = bench(&opts).unwrap();
     assert_eq!(report.kernels.len(), 4);
