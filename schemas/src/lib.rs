@@ -6,6 +6,7 @@ pub mod cells;
 pub mod columns;
 pub mod family;
 pub mod geometry;
+pub mod memo;
 pub mod parquet_io;
 pub mod tables;
 #[cfg(any(test, feature = "testing"))]
@@ -14,6 +15,7 @@ pub mod testing;
 pub use cells::{Background, CellSet, CellValues};
 pub use family::{Family, Side, OBJECT_ALLOW_LIST};
 pub use geometry::RasterGeometry;
+pub use memo::{Memo, NearestSites};
 pub use tables::*;
 
 /// Version of the dataset layout. Bump when any table's columns or meaning change.

@@ -10,6 +10,7 @@ use half::f16;
 use crate::cells::{CellSet, CellValues};
 use crate::columns::{opt, opt_str, row_array, ColReader, Cols};
 use crate::geometry::{RasterGeometry, RASTER_METADATA_KEY};
+use crate::memo::{Memo, NearestSites};
 use crate::{SchemaError, SCHEMA_VERSION};
 
 /// What a conversion needs beyond the rows: raster geometry for per-cell tables, the stored
@@ -438,6 +439,9 @@ pub struct BevRow {
     pub d_free: Vec<f32>,
     /// Metres from each cell to the nearest M_eff cell (0 inside M_eff).
     pub d_obs: Vec<f32>,
+    /// In memory only: D_obs's EDT in cells with its sites (the nearest M_eff cell of every
+    /// cell), for the field stage's escape vectors when all of M_eff is reachable.
+    pub nearest_eff: Memo<NearestSites>,
 }
 
 impl Table for BevRow {
@@ -483,6 +487,7 @@ impl Table for BevRow {
                 mask,
                 d_free,
                 d_obs,
+                nearest_eff: Memo::none(),
             })
             .collect())
     }
@@ -521,6 +526,9 @@ pub struct GeodesicRow {
     pub d_m: CellValues<f32>,
     /// Predecessor code per cell (see [`PRED_STEPS`]); [`PRED_NONE`] off the reachable cells.
     pub pred: CellValues<u8>,
+    /// In memory only: the EDT of the reachable set with its sites (the field's escape sites),
+    /// held when the reachable set is all of M_eff (then it is bev's `nearest_eff`).
+    pub nearest_reachable: Memo<NearestSites>,
 }
 
 impl GeodesicRow {
@@ -606,6 +614,7 @@ impl Table for GeodesicRow {
                 d_w: CellValues::compact(&d_w, reachable.clone(), f32::INFINITY, "d_w")?,
                 d_m: CellValues::compact(&d_m, reachable.clone(), f32::INFINITY, "d_m")?,
                 pred: CellValues::compact(&pred, reachable.clone(), PRED_NONE, "pred")?,
+                nearest_reachable: Memo::none(),
             };
             previous = Some(reachable);
             out.push(row);

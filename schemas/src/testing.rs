@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use crate::{CellSet, CellValues, GeodesicRow, SchemaError, PRED_NONE};
+use crate::{CellSet, CellValues, GeodesicRow, Memo, SchemaError, PRED_NONE};
 
 /// A geodesic row of episode "ep", frame 0, slot 0 (the anchor), agent and goal at cell (0, 0),
 /// weights w_g 1, w_obs 5, b_obs 1, with `d_w`, `d_m` and `pred` on `cells` (+inf, +inf and
@@ -28,5 +28,6 @@ pub fn geodesic_row(cells: &Arc<CellSet>, d_w: Vec<f32>, d_m: Vec<f32>, pred: Ve
         d_w: CellValues::on_cells(f32::INFINITY, cells, d_w)?,
         d_m: CellValues::on_cells(f32::INFINITY, cells, d_m)?,
         pred: CellValues::on_cells(PRED_NONE, cells, pred)?,
+        nearest_reachable: Memo::none(),
     })
 }

@@ -5,7 +5,8 @@
 //! scanline-rasterised, height within tolerance of the agent's floor), M_vis (in-sector cells no
 //! farther than the depth-derived free range of their image column, plus margin, dilated),
 //! M_eff = M_free and M_vis, the exact EDTs D_free (to the nearest cell outside M_eff) and D_obs
-//! (to the nearest M_eff cell), and the agent cell; or a reject when no M_eff cell lies within
+//! (to the nearest M_eff cell, with the nearest cells themselves as an in-memory memo for the
+//! field stage), and the agent cell; or a reject when no M_eff cell lies within
 //! the search radius of the agent ("insufficient local BEV support").
 //!
 //! Invariants: D_free = 0 exactly outside M_eff and D_obs = 0 exactly inside; the agent cell is
@@ -14,8 +15,9 @@
 use cofls_bundle::ReasonCode;
 use cofls_kernels::edt::Edt;
 use cofls_kernels::grid::dilate8;
-use cofls_schemas::{mask_bits, BevRow, FrameRow, RasterGeometry, RejectRow};
+use cofls_schemas::{mask_bits, BevRow, FrameRow, Memo, NearestSites, RasterGeometry, RejectRow};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 use crate::camera::Camera;
 use crate::navindex::NavIndex;
@@ -146,11 +148,13 @@ pub fn bev_frame(frame: &FrameRow, depth_mm: &[u16], nav: &NavIndex, ctx: &BevCo
     s.not_eff.clear();
     s.not_eff.extend(s.eff.iter().map(|e| !e));
     let mut d_free = vec![0f32; n];
-    let mut d_obs = vec![0f32; n];
     s.edt.run(&s.not_eff, g.rows, g.cols, &mut d_free, None);
-    s.edt.run(&s.eff, g.rows, g.cols, &mut d_obs, None);
     d_free.iter_mut().for_each(|d| *d *= res);
-    d_obs.iter_mut().for_each(|d| *d *= res);
+    // D_obs's EDT and sites are the field's escape field when all of M_eff is reachable (nearly
+    // every frame): kept for it, at a fraction of the cost of its own EDT.
+    let mut sites = NearestSites { dist_cells: vec![0f32; n], nearest: vec![0u32; n] };
+    s.edt.run(&s.eff, g.rows, g.cols, &mut sites.dist_cells, Some(&mut sites.nearest));
+    let d_obs: Vec<f32> = sites.dist_cells.iter().map(|d| d * res).collect();
     let mask: Vec<u8> = s
         .free
         .iter()
@@ -169,6 +173,7 @@ pub fn bev_frame(frame: &FrameRow, depth_mm: &[u16], nav: &NavIndex, ctx: &BevCo
         mask,
         d_free,
         d_obs,
+        nearest_eff: Memo::new(Arc::new(sites)),
     })
 }
 

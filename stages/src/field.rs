@@ -10,14 +10,16 @@
 //! the unit step toward the predecessor), and V = D_m u / v_norm. Elsewhere (obstacles, unseen
 //! cells, M_eff cells not connected to the agent): V = s_esc u with u the unit vector toward the
 //! nearest reachable cell, which is -grad D_obs where D_obs is differentiable and all of M_eff
-//! is reachable (the common case), and of the EDT of the slot's unreachable set otherwise.
+//! is reachable (the common case), and of the EDT of the slot's unreachable set otherwise. That
+//! EDT is bev's (the geodesic row's memo) when all of M_eff is reachable and the memo is held,
+//! else the stage's own: the same kernel on the same cells, so the same field.
 //!
 //! Invariants: V = 0 at the goal (D_m = 0), hence at the agent cell of a stop-snapped slot; |u| is
 //! 1 (up to eps) on every reachable cell but the goal and on every unreachable cell.
 
 use cofls_kernels::dijkstra::{PRED_NONE, STEPS};
 use cofls_kernels::edt::Edt;
-use cofls_schemas::{Background, CellSet, CellValues, FieldRow, FieldValues, GeodesicRow, RasterGeometry, SchemaError};
+use cofls_schemas::{Background, CellSet, CellValues, FieldRow, FieldValues, GeodesicRow, NearestSites, RasterGeometry, SchemaError};
 use half::{f16, slice::HalfFloatSliceExt};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -100,51 +102,63 @@ struct Stencil {
 }
 
 impl FieldScratch {
-    /// Escape vectors and stencils for `reachable`.
-    fn update_for(&mut self, reachable: &Arc<CellSet>, g: &RasterGeometry, escape_speed: f32) {
+    /// Escape vectors and stencils for `reachable`, whose EDT with sites is given when known (the
+    /// geodesic row's memo), else computed.
+    fn update_for(&mut self, reachable: &Arc<CellSet>, known: Option<&Arc<NearestSites>>, g: &RasterGeometry, escape_speed: f32) {
         let n = g.cells();
         if self.cell_row_col.len() != n || self.cell_row_col.last() != Some(&[(g.rows - 1) as u16, (g.cols - 1) as u16]) {
             self.cell_row_col.clear();
             self.cell_row_col.extend((0..g.rows).flat_map(|r| (0..g.cols).map(move |c| [r as u16, c as u16])));
         }
-        self.reach.clear();
-        self.reach.resize(n, false);
-        for &c in reachable.cells() {
-            self.reach[c as usize] = true;
-        }
-        self.nearest.resize(n, u32::MAX);
-        self.dist.resize(n, 0.0);
-        self.edt.run(&self.reach, g.rows, g.cols, &mut self.dist, Some(&mut self.nearest));
+        // The reciprocals of the EDT's distances (in a loop of their own, which vectorises).
+        let nearest = match known {
+            Some(known) if known.nearest.len() == n && known.dist_cells.len() == n => {
+                self.dist.clear();
+                self.dist.extend(known.dist_cells.iter().map(|d| 1.0 / d));
+                known.nearest.as_slice()
+            }
+            _ => {
+                self.reach.clear();
+                self.reach.resize(n, false);
+                for &c in reachable.cells() {
+                    self.reach[c as usize] = true;
+                }
+                self.nearest.resize(n, u32::MAX);
+                self.dist.resize(n, 0.0);
+                self.edt.run(&self.reach, g.rows, g.cols, &mut self.dist, Some(&mut self.nearest));
+                for d in &mut self.dist {
+                    *d = 1.0 / *d;
+                }
+                self.nearest.as_slice()
+            }
+        };
         // The previous frame's rows hold the last escape field: a fresh one (reusing the old
         // buffer only if no row kept it).
         let mut escape = Arc::get_mut(&mut self.escape).map(std::mem::take).unwrap_or_default();
-        self.fill_escape(escape_speed, &mut escape);
+        fill_escape(nearest, &self.dist, &self.cell_row_col, escape_speed, &mut escape);
         let mut escape_f16 = vec![f16::ZERO; escape.len()];
         escape_f16.convert_from_f32_slice(&escape);
         (self.escape, self.escape_f16) = (Arc::new(escape), Arc::new(escape_f16));
         stencils(reachable, g, (1.0 / g.res_m) as f32, &mut self.stencils);
         self.reachable = Some(reachable.clone());
     }
+}
 
-    /// `s_esc (site - cell) / |site - cell|` for every unreachable cell with a nearest site, zero
-    /// elsewhere. The EDT's distance is that norm (the correctly rounded square root of the exact
-    /// squared distance, also where that exceeds 2^24 and an f32 sum of squares would not be
-    /// exact), so its reciprocals come first, in a loop of their own that vectorises.
-    fn fill_escape(&mut self, escape_speed: f32, escape: &mut Vec<f32>) {
-        let n = self.reach.len();
-        for d in &mut self.dist {
-            *d = 1.0 / *d;
-        }
-        escape.clear();
-        escape.resize(2 * n, 0.0);
-        let cells = self.reach.iter().zip(&self.nearest).zip(&self.dist).zip(&self.cell_row_col);
-        for ((((&reachable, &site), &inv_d), &[row, col]), out) in cells.zip(escape.chunks_exact_mut(2)) {
-            let Some(&[site_row, site_col]) = self.cell_row_col.get(site as usize) else { continue };
-            if !reachable {
-                let (dx, dy) = (f32::from(site_row) - f32::from(row), f32::from(site_col) - f32::from(col));
-                out[0] = escape_speed * (dx * inv_d);
-                out[1] = escape_speed * (dy * inv_d);
-            }
+/// `s_esc (site - cell) / |site - cell|` for every cell whose nearest site is another cell
+/// (reachable cells are their own), zero elsewhere, from the EDT's `nearest` and the
+/// reciprocals of its distances, `inv_dist`. The EDT's distance is that norm (the correctly
+/// rounded square root of the exact squared distance, also where that exceeds 2^24 and an f32
+/// sum of squares would not be exact).
+fn fill_escape(nearest: &[u32], inv_dist: &[f32], cell_row_col: &[[u16; 2]], escape_speed: f32, escape: &mut Vec<f32>) {
+    escape.clear();
+    escape.resize(2 * nearest.len(), 0.0);
+    let cells = nearest.iter().zip(inv_dist).zip(cell_row_col).enumerate();
+    for ((i, ((&site, &inv_d), &[row, col])), out) in cells.zip(escape.chunks_exact_mut(2)) {
+        let Some(&[site_row, site_col]) = cell_row_col.get(site as usize) else { continue };
+        if site as usize != i {
+            let (dx, dy) = (f32::from(site_row) - f32::from(row), f32::from(site_col) - f32::from(col));
+            out[0] = escape_speed * (dx * inv_d);
+            out[1] = escape_speed * (dy * inv_d);
         }
     }
 }
@@ -225,7 +239,7 @@ fn fill_reachable_values(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfi
     let reachable = geo.reachable();
     let cached = s.reachable.as_ref().is_some_and(|c| Arc::ptr_eq(c, reachable) || c == reachable);
     if s.cached_key != key || !cached {
-        s.update_for(reachable, g, esc);
+        s.update_for(reachable, geo.nearest_reachable.get(), g, esc);
         s.cached_key = key;
     }
     let inv_norm = (1.0 / cfg.v_norm) as f32;

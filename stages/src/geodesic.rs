@@ -23,7 +23,7 @@
 use cofls_bundle::ReasonCode;
 use cofls_kernels::dijkstra::{GridDijkstra, PRED_NONE};
 use cofls_kernels::grid::reachable_from;
-use cofls_schemas::{mask_bits, BevRow, CellSet, CellValues, Family, GeodesicRow, RasterGeometry, RejectRow, SlotRow};
+use cofls_schemas::{mask_bits, BevRow, CellSet, CellValues, Family, GeodesicRow, Memo, RasterGeometry, RejectRow, SlotRow};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
@@ -325,6 +325,9 @@ fn solve_slot(
     let set = &s.reachable;
     let (d_w, d_m) = (on_cells(f32::INFINITY, set, sol.d_w)?, on_cells(f32::INFINITY, set, sol.d_m)?);
     let pred = on_cells(PRED_NONE, set, sol.pred)?;
+    // The reachable set lies in M_eff (a flood fill over it): of the same size, it is all of it.
+    let all_of_eff = set.len() == bev.n_eff as usize;
+    let nearest_reachable = if all_of_eff { bev.nearest_eff.clone() } else { Memo::none() };
     Ok(GeodesicRow {
         episode_id: bev.episode_id.clone(),
         frame_idx: bev.frame_idx,
@@ -344,6 +347,7 @@ fn solve_slot(
         d_w,
         d_m,
         pred,
+        nearest_reachable,
     })
 }
 

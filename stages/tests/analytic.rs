@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use cofls_kernels::edt::Edt;
-use cofls_schemas::{mask_bits, BevRow, GeodesicRow, RasterGeometry, SlotRow};
+use cofls_schemas::{mask_bits, BevRow, GeodesicRow, Memo, NearestSites, RasterGeometry, SlotRow};
 use cofls_stages::field::{velocity_field, FieldConfig, FieldScratch};
 use cofls_stages::geodesic::{geodesic_frame, GeodesicConfig, GeodesicScratch};
 use cofls_stages::targets::{target_row, TargetsConfig, FORWARD, STOP, TURN_LEFT, TURN_RIGHT};
@@ -34,7 +34,15 @@ fn bev_from_eff(g: &RasterGeometry, eff: &[bool]) -> BevRow {
         mask: eff.iter().map(|&e| mask_bits::FREE | mask_bits::VIS | if e { mask_bits::EFF } else { 0 }).collect(),
         d_free: d_free.into_iter().map(|d| d * res).collect(),
         d_obs: d_obs.into_iter().map(|d| d * res).collect(),
+        nearest_eff: Memo::none(),
     }
+}
+
+/// [`bev_from_eff`] with the memo the bev stage keeps: D_obs's EDT in cells with its sites.
+fn bev_with_sites(g: &RasterGeometry, eff: &[bool]) -> BevRow {
+    let mut sites = NearestSites { dist_cells: vec![0f32; g.cells()], nearest: vec![0u32; g.cells()] };
+    Edt::new().run(eff, g.rows, g.cols, &mut sites.dist_cells, Some(&mut sites.nearest));
+    BevRow { nearest_eff: Memo::new(std::sync::Arc::new(sites)), ..bev_from_eff(g, eff) }
 }
 
 fn slot(candidate: u16, family: &str, goal: [f32; 2], stop_snap: bool) -> SlotRow {
@@ -218,6 +226,47 @@ fn alternatives_ground_in_rank_order_and_failures_are_rejected() {
     assert_eq!(out.rejects.len(), 1);
     assert_eq!(out.rejects[0].candidate, Some(2));
     assert_eq!(out.rejects[0].reason, "candidate_goal_unreachable");
+}
+
+/// The escape sites bev keeps in memory change no field: a field computed with them equals, bit
+/// for bit, one computed by the field's own EDT (as after a rebuild that reads the geodesic rows
+/// back, without memos); and geodesic passes them on only when all of M_eff is reachable.
+#[test]
+fn kept_escape_sites_change_no_field() {
+    let g = geometry();
+    let mut state = 5u64;
+    let mut unit = || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (state >> 33) as f64 / (1u64 << 31) as f64
+    };
+    let (mut with_memo, mut without) = (0, 0);
+    for trial in 0..24 {
+        let density = [0.55, 0.7, 0.9][trial % 3];
+        let mut eff: Vec<bool> = (0..g.cells()).map(|_| unit() < density).collect();
+        eff[g.idx(0, g.k)] = true;
+        if trial % 2 == 0 {
+            // A wall across the raster: M_eff beyond it is not reachable.
+            (0..g.cols).for_each(|c| eff[g.idx(g.rows / 2, c)] = false);
+        }
+        let bev = bev_with_sites(&g, &eff);
+        let slots = [slot(0, "anchor", [3.0, 0.0], false), slot(1, "toward_object", [1.0, 0.6], true)];
+        let out = geodesic_frame(&bev, &slots, "s", 2, &g, &GeodesicConfig::default(), &mut GeodesicScratch::default());
+        for geo in &out.rows {
+            let all_of_eff = geo.reachable().len() == bev.n_eff as usize;
+            assert_eq!(geo.nearest_reachable.get().is_some(), all_of_eff, "trial {trial}");
+            let stripped = GeodesicRow { nearest_reachable: Memo::none(), ..geo.clone() };
+            let cfg = FieldConfig::default();
+            let a = velocity_field(geo, &g, &cfg, &mut FieldScratch::default()).unwrap();
+            let b = velocity_field(&stripped, &g, &cfg, &mut FieldScratch::default()).unwrap();
+            assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "trial {trial}");
+            if all_of_eff {
+                with_memo += 1;
+            } else {
+                without += 1;
+            }
+        }
+    }
+    assert!(with_memo > 5 && without > 5, "both cases covered: {with_memo} / {without}");
 }
 
 /// Regression: the field's per-reachable-set cache (stencil scales) ignored the cell size, so a
