@@ -15,7 +15,7 @@ pub mod testing;
 pub use cells::{Background, CellSet, CellValues};
 pub use family::{Family, Side, OBJECT_ALLOW_LIST};
 pub use geometry::RasterGeometry;
-pub use memo::{Memo, NearestSites};
+pub use memo::Memo;
 pub use tables::*;
 
 /// Version of the dataset layout. Bump when any table's columns or meaning change.

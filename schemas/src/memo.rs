@@ -43,14 +43,6 @@ impl<T> std::fmt::Debug for Memo<T> {
     }
 }
 
-/// An exact EDT's output, kept for another stage: per cell the distance in cells to the nearest
-/// site and that site's index (by the EDT's tie rule).
-#[derive(Debug, Clone, PartialEq)]
-pub struct NearestSites {
-    pub dist_cells: Vec<f32>,
-    pub nearest: Vec<u32>,
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -10,7 +10,7 @@ use half::f16;
 use crate::cells::{CellSet, CellValues};
 use crate::columns::{opt, opt_str, row_array, ColReader, Cols};
 use crate::geometry::{RasterGeometry, RASTER_METADATA_KEY};
-use crate::memo::{Memo, NearestSites};
+use crate::memo::Memo;
 use crate::{SchemaError, SCHEMA_VERSION};
 
 /// What a conversion needs beyond the rows: raster geometry for per-cell tables, the stored
@@ -439,9 +439,9 @@ pub struct BevRow {
     pub d_free: Vec<f32>,
     /// Metres from each cell to the nearest M_eff cell (0 inside M_eff).
     pub d_obs: Vec<f32>,
-    /// In memory only: D_obs's EDT in cells with its sites (the nearest M_eff cell of every
-    /// cell), for the field stage's escape vectors when all of M_eff is reachable.
-    pub nearest_eff: Memo<NearestSites>,
+    /// In memory only: the index of the nearest M_eff cell of every cell (D_obs's sites, by the
+    /// EDT's tie rule), for the field stage's escape vectors when all of M_eff is reachable.
+    pub nearest_eff: Memo<Vec<u32>>,
 }
 
 impl Table for BevRow {
@@ -526,9 +526,10 @@ pub struct GeodesicRow {
     pub d_m: CellValues<f32>,
     /// Predecessor code per cell (see [`PRED_STEPS`]); [`PRED_NONE`] off the reachable cells.
     pub pred: CellValues<u8>,
-    /// In memory only: the EDT of the reachable set with its sites (the field's escape sites),
-    /// held when the reachable set is all of M_eff (then it is bev's `nearest_eff`).
-    pub nearest_reachable: Memo<NearestSites>,
+    /// In memory only: the index of the nearest reachable cell of every cell (the field's
+    /// escape sites), held when the reachable set is all of M_eff (then it is bev's
+    /// `nearest_eff`).
+    pub nearest_reachable: Memo<Vec<u32>>,
 }
 
 impl GeodesicRow {

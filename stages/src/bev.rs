@@ -15,7 +15,7 @@
 use cofls_bundle::ReasonCode;
 use cofls_kernels::edt::Edt;
 use cofls_kernels::grid::dilate8;
-use cofls_schemas::{mask_bits, BevRow, FrameRow, Memo, NearestSites, RasterGeometry, RejectRow};
+use cofls_schemas::{mask_bits, BevRow, FrameRow, Memo, RasterGeometry, RejectRow};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
@@ -148,13 +148,14 @@ pub fn bev_frame(frame: &FrameRow, depth_mm: &[u16], nav: &NavIndex, ctx: &BevCo
     s.not_eff.clear();
     s.not_eff.extend(s.eff.iter().map(|e| !e));
     let mut d_free = vec![0f32; n];
+    let mut d_obs = vec![0f32; n];
+    // D_obs's sites are the field's escape sites when all of M_eff is reachable (nearly every
+    // frame): kept for it, at a fraction of the cost of its own EDT.
+    let mut nearest_eff = vec![0u32; n];
     s.edt.run(&s.not_eff, g.rows, g.cols, &mut d_free, None);
+    s.edt.run(&s.eff, g.rows, g.cols, &mut d_obs, Some(&mut nearest_eff));
     d_free.iter_mut().for_each(|d| *d *= res);
-    // D_obs's EDT and sites are the field's escape field when all of M_eff is reachable (nearly
-    // every frame): kept for it, at a fraction of the cost of its own EDT.
-    let mut sites = NearestSites { dist_cells: vec![0f32; n], nearest: vec![0u32; n] };
-    s.edt.run(&s.eff, g.rows, g.cols, &mut sites.dist_cells, Some(&mut sites.nearest));
-    let d_obs: Vec<f32> = sites.dist_cells.iter().map(|d| d * res).collect();
+    d_obs.iter_mut().for_each(|d| *d *= res);
     let mask: Vec<u8> = s
         .free
         .iter()
@@ -173,7 +174,7 @@ pub fn bev_frame(frame: &FrameRow, depth_mm: &[u16], nav: &NavIndex, ctx: &BevCo
         mask,
         d_free,
         d_obs,
-        nearest_eff: Memo::new(Arc::new(sites)),
+        nearest_eff: Memo::new(Arc::new(nearest_eff)),
     })
 }
 

@@ -19,7 +19,7 @@
 
 use cofls_kernels::dijkstra::{PRED_NONE, STEPS};
 use cofls_kernels::edt::Edt;
-use cofls_schemas::{Background, CellSet, CellValues, FieldRow, FieldValues, GeodesicRow, NearestSites, RasterGeometry, SchemaError};
+use cofls_schemas::{Background, CellSet, CellValues, FieldRow, FieldValues, GeodesicRow, RasterGeometry, SchemaError};
 use half::{f16, slice::HalfFloatSliceExt};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -102,20 +102,22 @@ struct Stencil {
 }
 
 impl FieldScratch {
-    /// Escape vectors and stencils for `reachable`, whose EDT with sites is given when known (the
-    /// geodesic row's memo), else computed.
-    fn update_for(&mut self, reachable: &Arc<CellSet>, known: Option<&Arc<NearestSites>>, g: &RasterGeometry, escape_speed: f32) {
+    /// Escape vectors and stencils for `reachable`, whose nearest cells `sites` are given when
+    /// known (the geodesic row's memo), else found by an EDT.
+    fn update_for(&mut self, reachable: &Arc<CellSet>, sites: Option<&Arc<Vec<u32>>>, g: &RasterGeometry, escape_speed: f32) {
         let n = g.cells();
         if self.cell_row_col.len() != n || self.cell_row_col.last() != Some(&[(g.rows - 1) as u16, (g.cols - 1) as u16]) {
             self.cell_row_col.clear();
             self.cell_row_col.extend((0..g.rows).flat_map(|r| (0..g.cols).map(move |c| [r as u16, c as u16])));
         }
-        // The reciprocals of the EDT's distances (in a loop of their own, which vectorises).
-        let nearest = match known {
-            Some(known) if known.nearest.len() == n && known.dist_cells.len() == n => {
-                self.dist.clear();
-                self.dist.extend(known.dist_cells.iter().map(|d| 1.0 / d));
-                known.nearest.as_slice()
+        // The previous frame's rows hold the last escape field: a fresh one (reusing the old
+        // buffer only if no row kept it).
+        let mut escape = Arc::get_mut(&mut self.escape).map(std::mem::take).unwrap_or_default();
+        // Squared distances are exact in f32 below 2^24 (as in the EDT's narrow mode).
+        let max_d2 = (g.rows - 1).pow(2) + (g.cols - 1).pow(2);
+        match sites {
+            Some(sites) if sites.len() == n && max_d2 < 1 << 24 => {
+                escape_from_sites(sites, &self.cell_row_col, escape_speed, &mut self.dist, &mut escape);
             }
             _ => {
                 self.reach.clear();
@@ -126,16 +128,9 @@ impl FieldScratch {
                 self.nearest.resize(n, u32::MAX);
                 self.dist.resize(n, 0.0);
                 self.edt.run(&self.reach, g.rows, g.cols, &mut self.dist, Some(&mut self.nearest));
-                for d in &mut self.dist {
-                    *d = 1.0 / *d;
-                }
-                self.nearest.as_slice()
+                escape_from_edt(&self.nearest, &mut self.dist, &self.cell_row_col, escape_speed, &mut escape);
             }
-        };
-        // The previous frame's rows hold the last escape field: a fresh one (reusing the old
-        // buffer only if no row kept it).
-        let mut escape = Arc::get_mut(&mut self.escape).map(std::mem::take).unwrap_or_default();
-        fill_escape(nearest, &self.dist, &self.cell_row_col, escape_speed, &mut escape);
+        }
         let mut escape_f16 = vec![f16::ZERO; escape.len()];
         escape_f16.convert_from_f32_slice(&escape);
         (self.escape, self.escape_f16) = (Arc::new(escape), Arc::new(escape_f16));
@@ -144,15 +139,18 @@ impl FieldScratch {
     }
 }
 
-/// `s_esc (site - cell) / |site - cell|` for every cell whose nearest site is another cell
-/// (reachable cells are their own), zero elsewhere, from the EDT's `nearest` and the
-/// reciprocals of its distances, `inv_dist`. The EDT's distance is that norm (the correctly
-/// rounded square root of the exact squared distance, also where that exceeds 2^24 and an f32
-/// sum of squares would not be exact).
-fn fill_escape(nearest: &[u32], inv_dist: &[f32], cell_row_col: &[[u16; 2]], escape_speed: f32, escape: &mut Vec<f32>) {
+/// `s_esc (site - cell) / |site - cell|` for every cell whose nearest site (by the EDT) is
+/// another cell (reachable cells are their own), zero elsewhere, from the EDT's `nearest` and
+/// `dist` (overwritten). The EDT's distance is that norm (the correctly rounded square root of
+/// the exact squared distance, also where that exceeds 2^24 and an f32 sum of squares would not
+/// be exact), so its reciprocals come first, in a loop of their own that vectorises.
+fn escape_from_edt(nearest: &[u32], dist: &mut [f32], cell_row_col: &[[u16; 2]], escape_speed: f32, escape: &mut Vec<f32>) {
+    for d in dist.iter_mut() {
+        *d = 1.0 / *d;
+    }
     escape.clear();
     escape.resize(2 * nearest.len(), 0.0);
-    let cells = nearest.iter().zip(inv_dist).zip(cell_row_col).enumerate();
+    let cells = nearest.iter().zip(&*dist).zip(cell_row_col).enumerate();
     for ((i, ((&site, &inv_d), &[row, col])), out) in cells.zip(escape.chunks_exact_mut(2)) {
         let Some(&[site_row, site_col]) = cell_row_col.get(site as usize) else { continue };
         if site as usize != i {
@@ -160,6 +158,34 @@ fn fill_escape(nearest: &[u32], inv_dist: &[f32], cell_row_col: &[[u16; 2]], esc
             out[0] = escape_speed * (dx * inv_d);
             out[1] = escape_speed * (dy * inv_d);
         }
+    }
+}
+
+/// [`escape_from_edt`] from the sites alone, on grids whose squared distances are below 2^24:
+/// the offsets to the sites and their exact squared norms first, then the reciprocal square
+/// roots (the EDT's distance: the correctly rounded root of the exact square) and the scaling,
+/// in loops without gathers, which vectorise. The same f32 operations, so the same values.
+fn escape_from_sites(sites: &[u32], cell_row_col: &[[u16; 2]], escape_speed: f32, inv_dist: &mut Vec<f32>, escape: &mut Vec<f32>) {
+    escape.clear();
+    escape.resize(2 * sites.len(), 0.0);
+    inv_dist.clear();
+    inv_dist.resize(sites.len(), 1.0);
+    let cells = sites.iter().zip(cell_row_col).zip(inv_dist.iter_mut()).enumerate();
+    for ((i, ((&site, &[row, col]), d2)), out) in cells.zip(escape.chunks_exact_mut(2)) {
+        let Some(&[site_row, site_col]) = cell_row_col.get(site as usize) else { continue };
+        if site as usize != i {
+            let (dx, dy) = (f32::from(site_row) - f32::from(row), f32::from(site_col) - f32::from(col));
+            (out[0], out[1]) = (dx, dy);
+            *d2 = dx * dx + dy * dy;
+        }
+    }
+    // Cells without another site keep offsets 0 and d2 = 1, hence a zero vector.
+    for d in inv_dist.iter_mut() {
+        *d = 1.0 / d.sqrt();
+    }
+    for (out, &inv_d) in escape.chunks_exact_mut(2).zip(&*inv_dist) {
+        out[0] = escape_speed * (out[0] * inv_d);
+        out[1] = escape_speed * (out[1] * inv_d);
     }
 }
 

@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use cofls_kernels::edt::Edt;
-use cofls_schemas::{mask_bits, BevRow, GeodesicRow, Memo, NearestSites, RasterGeometry, SlotRow};
+use cofls_schemas::{mask_bits, BevRow, GeodesicRow, Memo, RasterGeometry, SlotRow};
 use cofls_stages::field::{velocity_field, FieldConfig, FieldScratch};
 use cofls_stages::geodesic::{geodesic_frame, GeodesicConfig, GeodesicScratch};
 use cofls_stages::targets::{target_row, TargetsConfig, FORWARD, STOP, TURN_LEFT, TURN_RIGHT};
@@ -38,11 +38,11 @@ fn bev_from_eff(g: &RasterGeometry, eff: &[bool]) -> BevRow {
     }
 }
 
-/// [`bev_from_eff`] with the memo the bev stage keeps: D_obs's EDT in cells with its sites.
+/// [`bev_from_eff`] with the memo the bev stage keeps: D_obs's sites.
 fn bev_with_sites(g: &RasterGeometry, eff: &[bool]) -> BevRow {
-    let mut sites = NearestSites { dist_cells: vec![0f32; g.cells()], nearest: vec![0u32; g.cells()] };
-    Edt::new().run(eff, g.rows, g.cols, &mut sites.dist_cells, Some(&mut sites.nearest));
-    BevRow { nearest_eff: Memo::new(std::sync::Arc::new(sites)), ..bev_from_eff(g, eff) }
+    let (mut dist, mut nearest) = (vec![0f32; g.cells()], vec![0u32; g.cells()]);
+    Edt::new().run(eff, g.rows, g.cols, &mut dist, Some(&mut nearest));
+    BevRow { nearest_eff: Memo::new(std::sync::Arc::new(nearest)), ..bev_from_eff(g, eff) }
 }
 
 fn slot(candidate: u16, family: &str, goal: [f32; 2], stop_snap: bool) -> SlotRow {
