@@ -336,7 +336,8 @@ fn build_run(opts: &BenchOptions, bundle: &Path, res_m: f64, threads: usize) -> 
 const REFERENCE_SCRIPT: &str = include_str!("../../tools/reference/stages_ref.py");
 
 /// Runs the reference on a build of the same bundle at `res_m` (kept up to date by an incremental
-/// build in a directory of its own, so that it is never one of another bundle or binary), with
+/// build in a directory of its own, so that it is never one of another bundle, configuration or
+/// stage version), with
 /// its cross-check against that build's tables; it times its stages as [`kernel_run`] does
 /// (shard by shard, inputs decoded first, each stage's fastest of `rounds`).
 fn reference_run(opts: &BenchOptions, python: &Path, bundle: &Path, res_m: f64, cofls_per_s: f64) -> Result<ReferenceRun, PipelineError> {
