@@ -71,8 +71,6 @@ pub struct GeodesicScratch {
     /// The cells reachable from the agent: the cells of every slot's rasters.
     reachable: Arc<CellSet>,
     dijkstra: GridDijkstra,
-    /// Outputs of the runs that end at the agent cell (see `solve_slot`).
-    partial: Solved,
 }
 
 /// What the stage produced for one frame.
@@ -258,7 +256,6 @@ fn alternative_goal(cand: &SlotRow, g: &RasterGeometry, reach: &[bool], radius_m
 }
 
 /// D_w, D_m and the predecessor codes on the reachable cells (in the set's order).
-#[derive(Default)]
 struct Solved {
     d_w: Vec<f32>,
     d_m: Vec<f32>,
@@ -277,14 +274,6 @@ fn dijkstra_from(goal: usize, s: &mut GeodesicScratch) -> Solved {
         (d_w, pred, d_m) = (vec![f32::INFINITY; m], vec![PRED_NONE; m], vec![f32::INFINITY; m]);
     }
     Solved { d_w, d_m, pred }
-}
-
-/// Whether the tree path from `goal` to `agent` may be `radius_m` long or shorter: it is never
-/// shorter than the straight line between their cell centres (every step is at least as long as
-/// its displacement; the margin covers the f32 sums).
-fn may_be_within(goal: usize, agent: usize, g: &RasterGeometry, radius_m: f64) -> bool {
-    let (a, b) = (g.center(goal / g.cols, goal % g.cols), g.center(agent / g.cols, agent % g.cols));
-    (a.0 - b.0).hypot(a.1 - b.1) <= radius_m * (1.0 + 1e-3) + g.res_m
 }
 
 /// A raster of the slot from its values on the reachable set.
@@ -323,17 +312,9 @@ fn solve_slot(
 ) -> Result<GeodesicRow, String> {
     // The agent cell is in M_eff (bev's invariant), hence in the set reachable from it.
     let agent_at = s.reachable.position(agent).ok_or("the agent cell is not effective free space")?;
-    let radius_m = cfg.stop_snap_radius_m;
-    // A stop-snap goal that may be within the radius: the agent's D_m first, from a run that ends
-    // once the agent settles (its value is the whole run's), so that a slot that snaps makes
-    // one whole run, from the agent, instead of two.
-    let snaps_early = cand.stop_snap && goal != agent && may_be_within(goal, agent, g, radius_m) && {
-        let p = &mut s.partial;
-        s.dijkstra.run_onto_until(goal, agent, &mut p.d_w, &mut p.pred, &mut p.d_m).is_ok() && f64::from(p.d_m[agent_at]) <= radius_m
-    };
-    let mut goal = if snaps_early { agent } else { goal };
+    let mut goal = goal;
     let mut sol = dijkstra_from(goal, s);
-    let stop_snapped = snaps_early || (cand.stop_snap && f64::from(sol.d_m[agent_at]) <= radius_m);
+    let stop_snapped = cand.stop_snap && f64::from(sol.d_m[agent_at]) <= cfg.stop_snap_radius_m;
     if stop_snapped && goal != agent {
         goal = agent;
         sol = dijkstra_from(goal, s);
