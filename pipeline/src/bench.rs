@@ -73,10 +73,12 @@ pub struct BuildRun {
 #[derive(Debug, Clone, Serialize)]
 pub struct ReferenceRun {
     pub res_m: f64,
-    /// Retained slots of the reference (equal to cofls's when the two agree).
+    /// Retained slots of the reference (its check requires the same slots as cofls's on
+    /// 99.9 % of frames; so far always all).
     pub frame_slots: usize,
     pub reference_frame_slots_per_s: f64,
-    /// cofls's stages 3-6 on one thread (the kernel run just before).
+    /// cofls's slots and stages 3-6 rate on one thread (the kernel run just before).
+    pub cofls_frame_slots: usize,
     pub cofls_frame_slots_per_s: f64,
     pub ratio: f64,
     /// The reference's own report (per-stage seconds, the cross-check).
@@ -119,11 +121,11 @@ impl BenchReport {
         out.push("(stage seconds are in bench.json)".into());
         if !self.references.is_empty() {
             out.push("NumPy/SciPy reference of stages 3-6 on the same frames (1 thread, cross-checked against the cofls tables):".into());
-            out.push(format!("{:>6} {:>8} {:>12} {:>12} {:>7}", "res", "slots", "reference/s", "cofls/s", "ratio"));
+            out.push(format!("{:>6} {:>8} {:>12} {:>8} {:>12} {:>7}", "res", "slots", "reference/s", "slots", "cofls/s", "ratio"));
             for r in &self.references {
                 out.push(format!(
-                    "{:>6} {:>8} {:>12.0} {:>12.0} {:>6.1}x",
-                    r.res_m, r.frame_slots, r.reference_frame_slots_per_s, r.cofls_frame_slots_per_s, r.ratio
+                    "{:>6} {:>8} {:>12.0} {:>8} {:>12.0} {:>6.1}x",
+                    r.res_m, r.frame_slots, r.reference_frame_slots_per_s, r.cofls_frame_slots, r.cofls_frame_slots_per_s, r.ratio
                 ));
             }
         }
@@ -162,6 +164,9 @@ fn res_config(res_m: f64) -> Result<ResolvedConfig, PipelineError> {
 pub fn bench(opts: &BenchOptions) -> Result<BenchReport, PipelineError> {
     std::fs::create_dir_all(&opts.work).map_err(|e| PipelineError::io_err(e, "cannot create", &opts.work))?;
     let bundle = bench_bundle(&opts.work, opts.frames, opts.room_scale)?;
+    if opts.reference_python.is_some() && !opts.threads.contains(&1) {
+        return Err(PipelineError::Build("--reference compares with a 1-thread run: add 1 to --threads".into()));
+    }
     let mut report = BenchReport { bundle: bundle.display().to_string(), kernels: Vec::new(), builds: Vec::new(), references: Vec::new() };
     for &res in &opts.resolutions_m {
         for &t in &opts.threads {
@@ -170,9 +175,9 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport, PipelineError> {
         if let Some(python) = &opts.reference_python {
             // Right after cofls's own run, so that both see the same phase of a shared machine.
             let cofls = report.kernels.iter().find(|k| k.res_m == res && k.threads == 1);
-            let cofls =
-                cofls.ok_or_else(|| PipelineError::Build("the reference is compared with a 1-thread run: add 1 to --threads".into()))?;
-            report.references.push(reference_run(opts, python, &bundle, res, cofls.frame_slots_per_s)?);
+            let cofls = cofls.ok_or_else(|| PipelineError::Build("no 1-thread run to compare the reference with".into()))?;
+            let (slots, per_s) = (cofls.frame_slots, cofls.frame_slots_per_s);
+            report.references.push(reference_run(opts, python, &bundle, res, slots, per_s)?);
         }
     }
     for &res in opts.resolutions_m.iter().filter(|_| opts.whole_builds) {
@@ -340,7 +345,14 @@ const REFERENCE_SCRIPT: &str = include_str!("../../tools/reference/stages_ref.py
 /// stage version), with
 /// its cross-check against that build's tables; it times its stages as [`kernel_run`] does
 /// (shard by shard, inputs decoded first, each stage's fastest of `rounds`).
-fn reference_run(opts: &BenchOptions, python: &Path, bundle: &Path, res_m: f64, cofls_per_s: f64) -> Result<ReferenceRun, PipelineError> {
+fn reference_run(
+    opts: &BenchOptions,
+    python: &Path,
+    bundle: &Path,
+    res_m: f64,
+    cofls_slots: usize,
+    cofls_per_s: f64,
+) -> Result<ReferenceRun, PipelineError> {
     let bundle_name = bundle.file_name().map_or_else(|| "bundle".into(), |n| n.to_string_lossy().into_owned());
     let name = format!("reference-{bundle_name}-res{res_m}");
     let (dataset, cfg_path) = (opts.work.join(&name), opts.work.join(format!("{name}.toml")));
@@ -349,6 +361,8 @@ fn reference_run(opts: &BenchOptions, python: &Path, bundle: &Path, res_m: f64, 
     let script = opts.work.join("stages_ref.py");
     std::fs::write(&script, REFERENCE_SCRIPT).map_err(|e| PipelineError::io_err(e, "cannot write", &script))?;
     let json = opts.work.join(format!("reference-res{res_m}.json"));
+    // Never a previous run's report.
+    let _ = std::fs::remove_file(&json);
     let output = std::process::Command::new(python)
         .arg(&script)
         .arg("--bundle")
@@ -379,6 +393,7 @@ fn reference_run(opts: &BenchOptions, python: &Path, bundle: &Path, res_m: f64, 
         res_m,
         frame_slots: report["frame_slots"].as_u64().unwrap_or(0) as usize,
         reference_frame_slots_per_s: per_s,
+        cofls_frame_slots: cofls_slots,
         cofls_frame_slots_per_s: cofls_per_s,
         ratio: cofls_per_s / per_s,
         report,

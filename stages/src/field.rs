@@ -11,8 +11,9 @@
 //! cells, M_eff cells not connected to the agent): V = s_esc u with u the unit vector toward the
 //! nearest reachable cell, which is -grad D_obs where D_obs is differentiable and all of M_eff
 //! is reachable (the common case), and of the EDT of the slot's unreachable set otherwise. That
-//! EDT is bev's (the geodesic row's memo) when all of M_eff is reachable and the memo is held,
-//! else the stage's own: the same kernel on the same cells, so the same field.
+//! EDT is bev's (the geodesic row's memo) when all of M_eff is reachable, the memo is held and
+//! the raster's squared distances stay below 2^24 (exact in f32), else the stage's own: the same
+//! kernel on the same cells, so the same field.
 //!
 //! Invariants: V = 0 at the goal (D_m = 0), hence at the agent cell of a stop-snapped slot; |u| is
 //! 1 (up to eps) on every reachable cell but the goal and on every unreachable cell.
