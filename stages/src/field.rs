@@ -80,6 +80,8 @@ pub struct FieldScratch {
     reach: Vec<bool>,
     nearest: Vec<u32>,
     dist: Vec<f32>,
+    /// The squared norms `site_offsets` also writes, which the EDT's distances make unneeded.
+    unused_sq_norms: Vec<f32>,
     edt: Edt,
     /// Row and column of every cell index (for the nearest sites).
     cell_row_col: Vec<[u16; 2]>,
@@ -118,7 +120,12 @@ impl FieldScratch {
         let max_d2 = (g.rows - 1).pow(2) + (g.cols - 1).pow(2);
         match sites {
             Some(sites) if sites.len() == n && max_d2 < 1 << 24 => {
-                escape_from_sites(sites, &self.cell_row_col, escape_speed, &mut self.dist, &mut escape);
+                site_offsets(sites, &self.cell_row_col, &mut escape, &mut self.dist);
+                // The correctly rounded square root of the exact squared norm is the EDT's
+                // distance.
+                for d in &mut self.dist {
+                    *d = 1.0 / d.sqrt();
+                }
             }
             _ => {
                 self.reach.clear();
@@ -129,8 +136,17 @@ impl FieldScratch {
                 self.nearest.resize(n, u32::MAX);
                 self.dist.resize(n, 0.0);
                 self.edt.run(&self.reach, g.rows, g.cols, &mut self.dist, Some(&mut self.nearest));
-                escape_from_edt(&self.nearest, &mut self.dist, &self.cell_row_col, escape_speed, &mut escape);
+                site_offsets(&self.nearest, &self.cell_row_col, &mut escape, &mut self.unused_sq_norms);
+                // The EDT's distance is the norm (the correctly rounded square root of the exact
+                // squared distance, also beyond 2^24); 0 at the sites, whose offsets are 0.
+                for d in &mut self.dist {
+                    *d = if *d > 0.0 { 1.0 / *d } else { 1.0 };
+                }
             }
+        }
+        for (out, &inv_d) in escape.chunks_exact_mut(2).zip(&self.dist) {
+            out[0] = escape_speed * (out[0] * inv_d);
+            out[1] = escape_speed * (out[1] * inv_d);
         }
         let mut escape_f16 = vec![f16::ZERO; escape.len()];
         escape_f16.convert_from_f32_slice(&escape);
@@ -140,38 +156,16 @@ impl FieldScratch {
     }
 }
 
-/// `s_esc (site - cell) / |site - cell|` for every cell whose nearest site (by the EDT) is
-/// another cell (reachable cells are their own), zero elsewhere, from the EDT's `nearest` and
-/// `dist` (overwritten). The EDT's distance is that norm (the correctly rounded square root of
-/// the exact squared distance, also where that exceeds 2^24 and an f32 sum of squares would not
-/// be exact), so its reciprocals come first, in a loop of their own that vectorises.
-fn escape_from_edt(nearest: &[u32], dist: &mut [f32], cell_row_col: &[[u16; 2]], escape_speed: f32, escape: &mut Vec<f32>) {
-    for d in dist.iter_mut() {
-        *d = 1.0 / *d;
-    }
-    escape.clear();
-    escape.resize(2 * nearest.len(), 0.0);
-    let cells = nearest.iter().zip(&*dist).zip(cell_row_col).enumerate();
-    for ((i, ((&site, &inv_d), &[row, col])), out) in cells.zip(escape.chunks_exact_mut(2)) {
-        let Some(&[site_row, site_col]) = cell_row_col.get(site as usize) else { continue };
-        if site as usize != i {
-            let (dx, dy) = (f32::from(site_row) - f32::from(row), f32::from(site_col) - f32::from(col));
-            out[0] = escape_speed * (dx * inv_d);
-            out[1] = escape_speed * (dy * inv_d);
-        }
-    }
-}
-
-/// [`escape_from_edt`] from the sites alone, on grids whose squared distances are below 2^24:
-/// the offsets to the sites and their exact squared norms first, then the reciprocal square
-/// roots (the EDT's distance: the correctly rounded root of the exact square) and the scaling,
-/// in loops without gathers, which vectorise. The same f32 operations, so the same values.
-fn escape_from_sites(sites: &[u32], cell_row_col: &[[u16; 2]], escape_speed: f32, inv_dist: &mut Vec<f32>, escape: &mut Vec<f32>) {
+/// The offset `site - cell` (rows, columns) of every cell to its nearest site into `escape`,
+/// and its squared norm into `sq_norms` (exact in f32 on grids whose squared distances are below
+/// 2^24); zero offsets and squared norm 1 for the sites themselves (the reachable cells) and for
+/// cells without one. Gathers, so the divisions come in loops of their own.
+fn site_offsets(sites: &[u32], cell_row_col: &[[u16; 2]], escape: &mut Vec<f32>, sq_norms: &mut Vec<f32>) {
     escape.clear();
     escape.resize(2 * sites.len(), 0.0);
-    inv_dist.clear();
-    inv_dist.resize(sites.len(), 1.0);
-    let cells = sites.iter().zip(cell_row_col).zip(inv_dist.iter_mut()).enumerate();
+    sq_norms.clear();
+    sq_norms.resize(sites.len(), 1.0);
+    let cells = sites.iter().zip(cell_row_col).zip(sq_norms.iter_mut()).enumerate();
     for ((i, ((&site, &[row, col]), d2)), out) in cells.zip(escape.chunks_exact_mut(2)) {
         let Some(&[site_row, site_col]) = cell_row_col.get(site as usize) else { continue };
         if site as usize != i {
@@ -179,14 +173,6 @@ fn escape_from_sites(sites: &[u32], cell_row_col: &[[u16; 2]], escape_speed: f32
             (out[0], out[1]) = (dx, dy);
             *d2 = dx * dx + dy * dy;
         }
-    }
-    // Cells without another site keep offsets 0 and d2 = 1, hence a zero vector.
-    for d in inv_dist.iter_mut() {
-        *d = 1.0 / d.sqrt();
-    }
-    for (out, &inv_d) in escape.chunks_exact_mut(2).zip(&*inv_dist) {
-        out[0] = escape_speed * (out[0] * inv_d);
-        out[1] = escape_speed * (out[1] * inv_d);
     }
 }
 
