@@ -109,7 +109,9 @@ pub enum Background<T> {
 pub struct CellValues<T> {
     background: Background<T>,
     cells: Arc<CellSet>,
-    values: Vec<T>,
+    /// Shared, so that rasters with equal values (slots of a frame with one goal cell) hold one
+    /// buffer, and a consumer can tell them apart from merely equal ones by pointer.
+    values: Arc<Vec<T>>,
     width: usize,
 }
 
@@ -117,6 +119,11 @@ impl<T: Copy> CellValues<T> {
     /// Checks that `values` has `width` values per cell of `cells` and a shared background
     /// `width` per raster cell.
     pub fn new(background: Background<T>, cells: Arc<CellSet>, values: Vec<T>, width: usize) -> Result<Self, SchemaError> {
+        Self::new_shared(background, cells, Arc::new(values), width)
+    }
+
+    /// [`CellValues::new`] with values that other rasters may hold too.
+    pub fn new_shared(background: Background<T>, cells: Arc<CellSet>, values: Arc<Vec<T>>, width: usize) -> Result<Self, SchemaError> {
         let shape_ok = width > 0
             && values.len() == width * cells.len()
             && match &background {
@@ -139,6 +146,11 @@ impl<T: Copy> CellValues<T> {
         Self::new(Background::Uniform(fill), cells.clone(), values, 1)
     }
 
+    /// [`CellValues::on_cells`] with values that other rasters may hold too.
+    pub fn on_cells_shared(fill: T, cells: &Arc<CellSet>, values: Arc<Vec<T>>) -> Result<Self, SchemaError> {
+        Self::new_shared(Background::Uniform(fill), cells.clone(), values, 1)
+    }
+
     /// A dense raster as it is (its own background, on no cells); `width` must divide its length.
     pub fn dense(raster: Vec<T>, width: usize) -> Result<Self, SchemaError> {
         let cells = Arc::new(CellSet::empty(raster.len() / width.max(1)));
@@ -157,7 +169,7 @@ impl<T: Copy> CellValues<T> {
         if let Some(i) = dense.iter().enumerate().position(|(i, &x)| x != fill && !cells.contains(i)) {
             return Err(SchemaError::Invalid(format!("{column}: cell {i} holds {:?} where {fill:?} is expected", dense[i])));
         }
-        let values = cells.cells().iter().map(|&c| dense[c as usize]).collect();
+        let values = Arc::new(cells.cells().iter().map(|&c| dense[c as usize]).collect());
         Ok(Self { background: Background::Uniform(fill), cells, values, width: 1 })
     }
 
@@ -175,6 +187,11 @@ impl<T: Copy> CellValues<T> {
     /// The values on the cells, `width` per cell in the set's order.
     #[inline]
     pub fn values(&self) -> &[T] {
+        &self.values
+    }
+
+    /// The buffer of [`CellValues::values`], which rasters made from one computation share.
+    pub fn shared_values(&self) -> &Arc<Vec<T>> {
         &self.values
     }
 

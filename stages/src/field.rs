@@ -66,7 +66,8 @@ impl FieldConfig {
 /// Reusable buffers of one worker. Everything that depends only on the reachable set (which all
 /// slots of a frame share), the geometry and the escape speed is cached for them: the scaled
 /// escape vectors (every slot's field off the reachable set) and the stencil of each reachable
-/// cell.
+/// cell. So is the last slot's stored field, for a next slot that holds the same geodesic run
+/// (slots of a frame with one goal cell).
 #[derive(Default)]
 pub struct FieldScratch {
     /// The reachable set the cache is for.
@@ -89,6 +90,42 @@ pub struct FieldScratch {
     reachable_v: Vec<f32>,
     /// What the cache is for: (rows, cols, res_m bits, escape speed bits).
     cached_key: Option<(usize, usize, u64, u32)>,
+    /// The last slot's stored values and what they were made from (on the cached reachable
+    /// set): a slot holding the same geodesic buffers (one goal cell) gets the same field.
+    last_slot: Option<(SlotInputs, FieldValues)>,
+}
+
+/// What a slot's stored values are made from, beyond the cached escape field, stencils and
+/// geometry: the reachable set and the geodesic buffers (by identity: the `Arc`s are held, so an
+/// address is never reused while compared) and the scalars.
+struct SlotInputs {
+    reachable: Arc<CellSet>,
+    d_w: Arc<Vec<f32>>,
+    d_m: Arc<Vec<f32>>,
+    pred: Arc<Vec<u8>>,
+    /// w_g, 1 / v_norm and epsilon (bits), and the stored dtype.
+    scalars: ([u32; 3], StoredDtype),
+}
+
+impl SlotInputs {
+    fn of(geo: &GeodesicRow, cfg: &FieldConfig) -> Self {
+        let scalars = [geo.w_g.to_bits(), ((1.0 / cfg.v_norm) as f32).to_bits(), (cfg.epsilon as f32).to_bits()];
+        SlotInputs {
+            reachable: geo.reachable().clone(),
+            d_w: geo.d_w.shared_values().clone(),
+            d_m: geo.d_m.shared_values().clone(),
+            pred: geo.pred.shared_values().clone(),
+            scalars: (scalars, cfg.dtype),
+        }
+    }
+
+    fn same_as(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.reachable, &other.reachable)
+            && Arc::ptr_eq(&self.d_w, &other.d_w)
+            && Arc::ptr_eq(&self.d_m, &other.d_m)
+            && Arc::ptr_eq(&self.pred, &other.pred)
+            && self.scalars == other.scalars
+    }
 }
 
 /// A reachable cell's gradient stencil, in positions of the reachable set: along each axis
@@ -153,6 +190,7 @@ impl FieldScratch {
         (self.escape, self.escape_f16) = (Arc::new(escape), Arc::new(escape_f16));
         stencils(reachable, g, (1.0 / g.res_m) as f32, &mut self.stencils);
         self.reachable = Some(reachable.clone());
+        self.last_slot = None;
     }
 }
 
@@ -247,6 +285,12 @@ fn check_rasters(geo: &GeodesicRow, g: &RasterGeometry) -> Result<(), SchemaErro
 /// The cache for the slot's reachable set, and the field at its reachable cells into
 /// `s.reachable_v`.
 fn fill_reachable_values(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) {
+    cache_reachable_set(geo, g, cfg, s);
+    compute_reachable_values(geo, cfg, s);
+}
+
+/// Escape vectors and stencils for the slot's reachable set, unless the cache holds them.
+fn cache_reachable_set(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) {
     let esc = cfg.escape_speed as f32;
     let key = Some((g.rows, g.cols, g.res_m.to_bits(), esc.to_bits()));
     let reachable = geo.reachable();
@@ -255,6 +299,10 @@ fn fill_reachable_values(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfi
         s.update_for(reachable, geo.nearest_reachable.get(), g, esc);
         s.cached_key = key;
     }
+}
+
+/// The field at the reachable cells into `s.reachable_v`, the reachable set being cached.
+fn compute_reachable_values(geo: &GeodesicRow, cfg: &FieldConfig, s: &mut FieldScratch) {
     let inv_norm = (1.0 / cfg.v_norm) as f32;
     let eps = cfg.epsilon as f32;
     let (d_w, d_m, pred) = (geo.d_w.values(), geo.d_m.values(), geo.pred.values());
@@ -281,6 +329,19 @@ fn fill_reachable_values(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfi
     }
 }
 
+/// The stored raster: the frame's escape field with `s.reachable_v` on the reachable cells.
+fn stored_values(cells: &Arc<CellSet>, dtype: StoredDtype, s: &FieldScratch) -> Result<FieldValues, SchemaError> {
+    let cells = cells.clone();
+    Ok(match dtype {
+        StoredDtype::F32 => FieldValues::F32(CellValues::new(Background::Shared(s.escape.clone()), cells, s.reachable_v.clone(), 2)?),
+        StoredDtype::F16 => {
+            let mut values = vec![f16::ZERO; s.reachable_v.len()];
+            values.convert_from_f32_slice(&s.reachable_v);
+            FieldValues::F16(CellValues::new(Background::Shared(s.escape_f16.clone()), cells, values, 2)?)
+        }
+    })
+}
+
 /// Unit step from a cell toward its predecessor, as (v_fwd, v_lft); zero at the goal.
 fn predecessor_direction(pred: u8) -> [f32; 2] {
     if pred == PRED_NONE {
@@ -296,14 +357,15 @@ fn predecessor_direction(pred: u8) -> [f32; 2] {
 /// geometry's raster.
 pub fn field_row(geo: &GeodesicRow, g: &RasterGeometry, cfg: &FieldConfig, s: &mut FieldScratch) -> Result<FieldRow, SchemaError> {
     check_rasters(geo, g)?;
-    fill_reachable_values(geo, g, cfg, s);
-    let cells = geo.reachable().clone();
-    let field = match cfg.dtype {
-        StoredDtype::F32 => FieldValues::F32(CellValues::new(Background::Shared(s.escape.clone()), cells, s.reachable_v.clone(), 2)?),
-        StoredDtype::F16 => {
-            let mut values = vec![f16::ZERO; s.reachable_v.len()];
-            values.convert_from_f32_slice(&s.reachable_v);
-            FieldValues::F16(CellValues::new(Background::Shared(s.escape_f16.clone()), cells, values, 2)?)
+    cache_reachable_set(geo, g, cfg, s);
+    let inputs = SlotInputs::of(geo, cfg);
+    let field = match &s.last_slot {
+        Some((last, field)) if last.same_as(&inputs) => field.clone(),
+        _ => {
+            compute_reachable_values(geo, cfg, s);
+            let field = stored_values(geo.reachable(), cfg.dtype, s)?;
+            s.last_slot = Some((inputs, field.clone()));
+            field
         }
     };
     Ok(FieldRow { episode_id: geo.episode_id.clone(), frame_idx: geo.frame_idx, slot: geo.slot, candidate: geo.candidate, field })

@@ -18,7 +18,9 @@
 //! predecessor chain of every reachable cell ends at the goal.
 //!
 //! A row's rasters are held by the frame's reachable set (every slot's goal is in it, so the
-//! Dijkstra settles exactly that set), which its slots share.
+//! Dijkstra settles exactly that set), which its slots share. Slots whose goals ground on one
+//! cell (the region families of one region, most often) share that goal's run, buffers and all:
+//! a run depends on the frame's grid and the goal cell alone.
 
 use cofls_bundle::ReasonCode;
 use cofls_kernels::dijkstra::{GridDijkstra, PRED_NONE};
@@ -71,6 +73,9 @@ pub struct GeodesicScratch {
     /// The cells reachable from the agent: the cells of every slot's rasters.
     reachable: Arc<CellSet>,
     dijkstra: GridDijkstra,
+    /// The runs of the frame by goal cell: slots of a frame often share one (the region
+    /// families of a region), and a run is a function of the grid and the goal alone.
+    solved: Vec<(usize, Solved)>,
 }
 
 /// What the stage produced for one frame.
@@ -155,6 +160,7 @@ fn prepare_frame(bev: &BevRow, g: &RasterGeometry, cfg: &GeodesicConfig, s: &mut
     let agent = g.idx(bev.agent_row as usize, bev.agent_col as usize);
     reachable_from(&s.eff, g.rows, g.cols, agent, &mut s.reach);
     s.reachable = Arc::new(CellSet::from_mask(&s.reach));
+    s.solved.clear();
     // Costs are >= 1 and finite by construction, so this cannot fail; if it did (a bug), every
     // run of the frame fails, which `dijkstra_from` handles. The outputs are the reachable
     // cells in row-major order, as in `reachable`.
@@ -255,14 +261,20 @@ fn alternative_goal(cand: &SlotRow, g: &RasterGeometry, reach: &[bool], radius_m
     }
 }
 
-/// D_w, D_m and the predecessor codes on the reachable cells (in the set's order).
+/// D_w, D_m and the predecessor codes on the reachable cells (in the set's order), held by
+/// every slot of the frame with this goal.
+#[derive(Clone)]
 struct Solved {
-    d_w: Vec<f32>,
-    d_m: Vec<f32>,
-    pred: Vec<u8>,
+    d_w: Arc<Vec<f32>>,
+    d_m: Arc<Vec<f32>>,
+    pred: Arc<Vec<u8>>,
 }
 
+/// The run from `goal` on the frame's grid: the frame's earlier one from that goal if any.
 fn dijkstra_from(goal: usize, s: &mut GeodesicScratch) -> Solved {
+    if let Some((_, solved)) = s.solved.iter().find(|(g, _)| *g == goal) {
+        return solved.clone();
+    }
     let (mut d_w, mut pred, mut d_m) = (Vec::new(), Vec::new(), Vec::new());
     // On the frame's grid, prepared onto the reachable set, the solver fails only for an
     // impassable goal or one whose component is not the agent's (goals are reachable cells, so
@@ -273,12 +285,14 @@ fn dijkstra_from(goal: usize, s: &mut GeodesicScratch) -> Solved {
         let m = s.reachable.len();
         (d_w, pred, d_m) = (vec![f32::INFINITY; m], vec![PRED_NONE; m], vec![f32::INFINITY; m]);
     }
-    Solved { d_w, d_m, pred }
+    let solved = Solved { d_w: Arc::new(d_w), d_m: Arc::new(d_m), pred: Arc::new(pred) };
+    s.solved.push((goal, solved.clone()));
+    solved
 }
 
 /// A raster of the slot from its values on the reachable set.
-fn on_cells<T: Copy>(fill: T, set: &Arc<CellSet>, values: Vec<T>) -> Result<CellValues<T>, String> {
-    CellValues::on_cells(fill, set, values).map_err(|e| e.to_string())
+fn on_cells<T: Copy>(fill: T, set: &Arc<CellSet>, values: Arc<Vec<T>>) -> Result<CellValues<T>, String> {
+    CellValues::on_cells_shared(fill, set, values).map_err(|e| e.to_string())
 }
 
 /// The largest finite value (0 if none) of non-NaN distances. Eight independent running maxima

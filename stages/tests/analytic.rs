@@ -308,3 +308,75 @@ fn stop_snapped_approach_from_a_displaced_agent_cell_is_still_a_stop() {
     assert_eq!(t.action, Some(STOP));
     assert!(t.training_eligible);
 }
+
+/// Slots of a frame whose goals ground on one cell share that goal's run: their rasters hold one
+/// buffer, equal to what each slot gets when solved alone; slots with other goals get their own.
+#[test]
+fn slots_with_one_goal_cell_share_its_run() {
+    let g = geometry();
+    let mut eff = vec![true; g.cells()];
+    // A wall with a gap, so that the runs differ by goal.
+    (0..g.cols - 10).for_each(|c| eff[g.idx(20, c)] = false);
+    let slots = [
+        slot(0, "anchor", [3.0, 0.0], false),
+        slot(1, "enter_region", [2.5, 1.0], false),
+        slot(2, "exit_enter_region", [2.5, 1.0], false),
+        slot(3, "toward_object", [2.5, -1.0], false),
+    ];
+    let rows = solve(&g, &eff, &slots);
+    assert_eq!(rows.len(), 4);
+    let shares = |a: &GeodesicRow, b: &GeodesicRow| {
+        std::sync::Arc::ptr_eq(a.d_w.shared_values(), b.d_w.shared_values())
+            && std::sync::Arc::ptr_eq(a.d_m.shared_values(), b.d_m.shared_values())
+            && std::sync::Arc::ptr_eq(a.pred.shared_values(), b.pred.shared_values())
+    };
+    assert!(shares(&rows[1], &rows[2]));
+    assert!(!shares(&rows[0], &rows[1]) && !shares(&rows[1], &rows[3]) && !shares(&rows[0], &rows[3]));
+    for (row, cand) in rows.iter().zip(&slots) {
+        // Alone, behind an anchor of its own goal (slot 0 must be an anchor).
+        let alone = if row.slot == 0 {
+            solve(&g, &eff, &slots[..1])
+        } else {
+            solve(&g, &eff, &[slot(0, "anchor", cand.goal_ego, false), cand.clone()])
+        };
+        let want = alone.last().unwrap();
+        assert_eq!((row.goal_row, row.goal_col), (want.goal_row, want.goal_col));
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(row.d_w.values()), bits(want.d_w.values()), "slot {}", row.slot);
+        assert_eq!(bits(row.d_m.values()), bits(want.d_m.values()), "slot {}", row.slot);
+        assert_eq!(row.pred.values(), want.pred.values(), "slot {}", row.slot);
+    }
+}
+
+/// The field reuses the previous slot's stored values only for the same geodesic buffers,
+/// scalars and escape field: every row through one scratch equals its field from a fresh
+/// scratch (a row with the shared buffers but another w_g, and one with another escape speed,
+/// included).
+#[test]
+fn the_field_of_a_shared_run_is_reused_only_when_it_is_the_same() {
+    use cofls_stages::field::field_row;
+    let g = geometry();
+    let mut eff = vec![true; g.cells()];
+    (0..g.cols - 10).for_each(|c| eff[g.idx(20, c)] = false);
+    let slots =
+        [slot(0, "anchor", [3.0, 0.0], false), slot(1, "enter_region", [2.5, 1.0], false), slot(2, "exit_enter_region", [2.5, 1.0], false)];
+    let mut rows = solve(&g, &eff, &slots);
+    rows.push(GeodesicRow { w_g: 2.0, slot: 3, ..rows[2].clone() });
+    rows.push(rows[0].clone());
+    let cfg = FieldConfig { epsilon: 0.5, ..FieldConfig::default() };
+    let dense = |f: &cofls_schemas::FieldRow| (0..2 * g.cells()).map(|i| f.field.get(i).to_bits()).collect::<Vec<_>>();
+    let mut reused = FieldScratch::default();
+    let mut fields = Vec::new();
+    for row in &rows {
+        let got = field_row(row, &g, &cfg, &mut reused).unwrap();
+        assert_eq!(dense(&got), dense(&field_row(row, &g, &cfg, &mut FieldScratch::default()).unwrap()), "slot {}", row.slot);
+        fields.push(dense(&got));
+    }
+    assert_eq!(fields[1], fields[2]);
+    assert_ne!(fields[2], fields[3], "w_g changes the field (epsilon 0.5)");
+    // The same row again with another escape speed: the escape field is new, so is the row's.
+    let slower = FieldConfig { escape_speed: 0.5, ..cfg };
+    let again = field_row(&rows[4], &g, &slower, &mut reused).unwrap();
+    assert_eq!(dense(&again), dense(&field_row(&rows[4], &g, &slower, &mut FieldScratch::default()).unwrap()));
+    assert_ne!(dense(&again), fields[4]);
+}
