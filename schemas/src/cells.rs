@@ -27,6 +27,22 @@ pub struct CellSet {
     raster_cells: usize,
 }
 
+/// Bit `b` of the word is `flags[b]` (at most 64 flags). Eight flags at a time: a `bool` is the
+/// byte 0 or 1, so the eight bytes read as a little-endian word, times the multiplier with byte
+/// `k` equal to `1 << (7 - k)`, gather bit 0 of byte `b` into bit `56 + b` without carries.
+fn bit_word(flags: &[bool]) -> u64 {
+    const GATHER: u64 = 0x0102_0408_1020_4080;
+    let mut word = 0u64;
+    let eights = flags.chunks_exact(8);
+    let tail = eights.remainder();
+    for (k, eight) in eights.enumerate() {
+        let bytes = u64::from_le_bytes(std::array::from_fn(|b| u8::from(eight[b])));
+        word |= (bytes.wrapping_mul(GATHER) >> 56) << (8 * k);
+    }
+    let done = flags.len() - tail.len();
+    tail.iter().enumerate().fold(word, |w, (b, &flag)| w | u64::from(flag) << (done + b))
+}
+
 impl CellSet {
     /// The cells where `mask` is true.
     pub fn from_mask(mask: &[bool]) -> Self {
@@ -34,7 +50,7 @@ impl CellSet {
         let (mut bits, mut ranks) = (Vec::with_capacity(words), Vec::with_capacity(words));
         let mut count = 0u32;
         for chunk in mask.chunks(64) {
-            let word = chunk.iter().enumerate().fold(0u64, |w, (b, &inside)| w | u64::from(inside) << b);
+            let word = bit_word(chunk);
             bits.push(word);
             ranks.push(count);
             count += word.count_ones();
@@ -285,6 +301,18 @@ mod tests {
             }
             assert_eq!(s, CellSet::from_mask(&mask));
             assert_eq!(CellSet::empty(n), CellSet::from_mask(&vec![false; n]));
+        }
+    }
+
+    #[test]
+    fn bit_words_hold_the_flags_in_order() {
+        for n in 0..=64usize {
+            for seed in 0..40u64 {
+                let flags: Vec<bool> =
+                    (0..n).map(|i| (seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (i % 61)) & 1 == 1 || seed == 1).collect();
+                let want = flags.iter().enumerate().fold(0u64, |w, (b, &f)| w | u64::from(f) << b);
+                assert_eq!(bit_word(&flags), want, "n {n} seed {seed}");
+            }
         }
     }
 
