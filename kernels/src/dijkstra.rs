@@ -675,7 +675,7 @@ impl GridDijkstra {
         let goal_p = self.check_goal(goal)?;
         dist.fill(f32::INFINITY);
         pred.fill(PRED_NONE);
-        self.solve(goal_p, OutputIndex::Grid, dist, pred, None, Some(settled));
+        self.solve(goal_p, None, OutputIndex::Grid, dist, pred, None, Some(settled));
         Ok(())
     }
 
@@ -696,7 +696,7 @@ impl GridDijkstra {
         let goal_p = self.check_goal(goal)?;
         let cells = self.grid.rows * self.grid.cols;
         fresh_outputs(cells, dist, pred, path_m);
-        self.solve(goal_p, OutputIndex::Grid, dist, pred, Some(path_m), Some(settled));
+        self.solve(goal_p, None, OutputIndex::Grid, dist, pred, Some(path_m), Some(settled));
         Ok(())
     }
 
@@ -707,10 +707,43 @@ impl GridDijkstra {
     /// set (`NotPrepared`; outputs untouched), and [`DijkstraError::OffTheSet`] when the goal
     /// reaches cells off the set (the outputs then hold the set's cells).
     pub fn run_onto(&mut self, goal: usize, dist: &mut Vec<f32>, pred: &mut Vec<u8>, path_m: &mut Vec<f32>) -> Result<(), DijkstraError> {
+        self.onto(goal, None, dist, pred, path_m)
+    }
+
+    /// [`GridDijkstra::run_onto`] that ends once the cell `stop` is settled: the outputs hold the
+    /// cells settled by then (`stop` and its predecessor chain among them), +inf and
+    /// [`PRED_NONE`] elsewhere. A `stop` the goal does not reach (or off the grid) runs to the
+    /// end. The grid is left as after a whole run.
+    ///
+    /// The run is a whole run's up to there, so its values are a whole run's, with one
+    /// exception: a whole run that leaves the bucket queue after `stop` settles (a bucket ring
+    /// beyond its memory bound at large cost ratios, or distances beyond the exact key range)
+    /// starts again on the binary heap, which gives the same distances but may break ties
+    /// differently (other predecessors, hence other path lengths).
+    pub fn run_onto_until(
+        &mut self,
+        goal: usize,
+        stop: usize,
+        dist: &mut Vec<f32>,
+        pred: &mut Vec<u8>,
+        path_m: &mut Vec<f32>,
+    ) -> Result<(), DijkstraError> {
+        let stop_p = (stop < self.grid.rows * self.grid.cols).then(|| self.grid.padded_index(stop));
+        self.onto(goal, stop_p, dist, pred, path_m)
+    }
+
+    fn onto(
+        &mut self,
+        goal: usize,
+        stop_p: Option<usize>,
+        dist: &mut Vec<f32>,
+        pred: &mut Vec<u8>,
+        path_m: &mut Vec<f32>,
+    ) -> Result<(), DijkstraError> {
         let goal_p = self.check_goal(goal)?;
         let set_len = self.grid.set_len.ok_or(DijkstraError::NotPrepared)?;
         fresh_outputs(set_len, dist, pred, path_m);
-        let (written, settled) = self.solve(goal_p, OutputIndex::Set, dist, pred, Some(path_m), None);
+        let (written, settled) = self.solve(goal_p, stop_p, OutputIndex::Set, dist, pred, Some(path_m), None);
         match settled - written {
             0 => Ok(()),
             off => Err(DijkstraError::OffTheSet { cells: off }),
@@ -735,11 +768,13 @@ impl GridDijkstra {
 
     /// The run from a checked goal into outputs that hold +inf and [`PRED_NONE`] (and +inf in
     /// `path_m`, when given), indexed by `index`, with the settled grid cells into `settled` when
-    /// given; returns the numbers of settled cells written (those with an index in range) and
-    /// of settled cells.
+    /// given, ending early once the padded cell `stop_p` is settled; returns the numbers of
+    /// settled cells written (those with an index in range) and of settled cells.
+    #[allow(clippy::too_many_arguments)]
     fn solve(
         &mut self,
         goal_p: usize,
+        stop_p: Option<usize>,
         index: OutputIndex,
         dist: &mut [f32],
         pred: &mut [u8],
@@ -750,7 +785,7 @@ impl GridDijkstra {
             self.visited.resize(self.grid.open_cells, 0);
         }
         let visited = match self.bucket_plan() {
-            Some(plan) => self.run_buckets(goal_p, &plan),
+            Some(plan) => self.run_buckets(goal_p, stop_p, &plan),
             None => None,
         };
         let mut out = Outputs { index, dist, pred, path_m, settled };
@@ -763,7 +798,7 @@ impl GridDijkstra {
                 // Cost ratio too large for the bucket array, or keys out of the proven-exact
                 // range: start again on the binary heap, which gives the same distances.
                 self.grid.reset_all();
-                self.run_heap(goal_p);
+                self.run_heap(goal_p, stop_p);
                 // Every cell the heap queued was settled (it runs until the queue is empty), so
                 // writing the settled cells out leaves the grid as `reset_all` would.
                 let order = self.heap_order.iter().map(|&(u, field)| (u as usize, usize::from(field)));
@@ -822,8 +857,9 @@ impl GridDijkstra {
     /// d / W < 2^20 they are below k + ceil(max_weight / W) + 2 <= k + bucket_count, so the circular
     /// array never aliases two live keys; larger keys are checked and trigger the heap restart.
     ///
-    /// Settle order: buckets by key, LIFO within a bucket.
-    fn run_buckets(&mut self, goal_p: usize, plan: &BucketPlan) -> Option<usize> {
+    /// Settle order: buckets by key, LIFO within a bucket. With `stop_p`, the run ends after the
+    /// bucket that settles that cell, and the cells still queued go back to +inf.
+    fn run_buckets(&mut self, goal_p: usize, stop_p: Option<usize>, plan: &BucketPlan) -> Option<usize> {
         let bucket_count = plan.bucket_count;
         let key_limit = self.key_limit();
         if self.grid.cells.len() > CELL_MASK as usize {
@@ -892,6 +928,11 @@ impl GridDijkstra {
             if queued == 0 {
                 return Some(run.visited_len);
             }
+            // Settled: negated and finite (blocked and border cells hold -inf).
+            if stop_p.is_some_and(|p| run.cells.get(p).is_some_and(|c| c[0].is_sign_negative() && c[0].is_finite())) {
+                unqueue(run.cells, ring);
+                return Some(run.visited_len);
+            }
             current_key = current_key.wrapping_add(1);
         }
     }
@@ -899,8 +940,9 @@ impl GridDijkstra {
     /// Textbook lazy-deletion binary-heap Dijkstra over the same padded grid, ordered by
     /// (distance, padded cell, code): non-negative f32 bit patterns order like the values. Leaves
     /// the settled cells negated, as the bucket path does, and their (padded cell, predecessor
-    /// field) in settle order in `heap_order`.
-    fn run_heap(&mut self, goal_p: usize) {
+    /// field) in settle order in `heap_order`. With `stop_p`, the run ends once that cell is
+    /// settled, and the cells still queued go back to +inf.
+    fn run_heap(&mut self, goal_p: usize, stop_p: Option<usize>) {
         #[cfg(test)]
         {
             self.heap_runs += 1;
@@ -919,6 +961,15 @@ impl GridDijkstra {
             }
             cells[u as usize][0] = -du;
             self.heap_order.push((u, field));
+            if stop_p == Some(u as usize) {
+                for Reverse((_, v, _)) in heap.drain() {
+                    let d = &mut cells[v as usize][0];
+                    if *d > 0.0 {
+                        *d = f32::INFINITY;
+                    }
+                }
+                return;
+            }
             for (k, (&step_m, &back)) in g.step_m.iter().zip(&BACK).enumerate() {
                 let v = (u as usize).wrapping_add(move_offset(k, pc));
                 let [dv, hv] = cells[v];
@@ -932,6 +983,22 @@ impl GridDijkstra {
                 }
             }
         }
+    }
+}
+
+/// Puts the cells still queued in `ring` (labelled, not settled: finite and positive) back to
+/// +inf and empties it, after a run that ended early; settled cells are reset with the outputs.
+fn unqueue(cells: &mut [[f32; 2]], ring: &mut Ring) {
+    let shift = ring.cap_shift;
+    for (slot, len) in ring.lens.iter_mut().enumerate() {
+        for &entry in ring.data.get(slot << shift..(slot << shift) + *len).unwrap_or(&[]) {
+            if let Some(cell) = cells.get_mut((entry & CELL_MASK) as usize) {
+                if cell[0] > 0.0 {
+                    cell[0] = f32::INFINITY;
+                }
+            }
+        }
+        *len = 0;
     }
 }
 
@@ -1470,6 +1537,68 @@ mod tests {
                 assert_eq!((p1, s1), (p2, s2));
             }
         }
+    }
+
+    /// A run that stops once a cell is settled gives that cell (and every cell it settled) the
+    /// values of the whole run, settles a prefix of the whole run's cells, and leaves the grid as
+    /// a whole run does (the next runs equal those of a fresh solver); bucket and heap paths,
+    /// with stops near, far, unreached and at the goal itself.
+    #[test]
+    fn runs_ending_at_a_settled_cell_agree_with_whole_runs() {
+        let mut rng = SplitMix64::new(0x5709);
+        let mut d = GridDijkstra::new();
+        let mut early = 0;
+        for trial in 0..120 {
+            let (rows, cols) = [(1, 1), (7, 9), (20, 31), (51, 101)][trial % 4];
+            let case = random_case(&mut rng, rows, cols, [0.4, 0.7, 1.0][trial % 3]);
+            let n = rows * cols;
+            assert_eq!(d.prepare(&case.passable, &case.cost, rows, cols, case.res_m), Ok(()));
+            let (mut dist, mut pred, mut path, mut settled) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            assert_eq!(d.run_from_into(case.goal, &mut dist, &mut pred, &mut path, &mut settled), Ok(()));
+            let in_set: Vec<bool> = dist.iter().map(|x| x.is_finite()).collect();
+            let position = |cell: usize| in_set[..cell].iter().filter(|&&b| b).count();
+            assert_eq!(d.prepare_onto(&case.passable, &case.cost, rows, cols, case.res_m, &in_set), Ok(()));
+            let (mut whole_d, mut whole_p, mut whole_m) = (Vec::new(), Vec::new(), Vec::new());
+            assert_eq!(d.run_onto(case.goal, &mut whole_d, &mut whole_p, &mut whole_m), Ok(()));
+            let stop = match trial % 5 {
+                0 => case.goal,
+                1 => rng.below(n),
+                _ => settled[rng.below(settled.len())] as usize,
+            };
+            for heap in [false, true] {
+                d.force_heap = heap;
+                let (mut ds, mut ps, mut ms) = (Vec::new(), Vec::new(), Vec::new());
+                assert_eq!(d.run_onto_until(case.goal, stop, &mut ds, &mut ps, &mut ms), Ok(()));
+                let got: Vec<usize> = (0..ds.len()).filter(|&i| ds[i].is_finite()).collect();
+                early += usize::from(got.len() < whole_d.len());
+                if in_set[stop] {
+                    let at = position(stop);
+                    assert_eq!((ds[at].to_bits(), ps[at], ms[at].to_bits()), (whole_d[at].to_bits(), whole_p[at], whole_m[at].to_bits()));
+                } else {
+                    assert_eq!(got.len(), whole_d.len(), "an unreached stop runs to the end");
+                }
+                for &i in &got {
+                    assert_eq!((ds[i].to_bits(), ps[i], ms[i].to_bits()), (whole_d[i].to_bits(), whole_p[i], whole_m[i].to_bits()));
+                }
+                // Every cell nearer the goal than the stop was settled before it.
+                if in_set[stop] {
+                    let limit = whole_d[position(stop)];
+                    assert!(whole_d.iter().zip(&ds).all(|(w, e)| *w >= limit || e.is_finite()), "trial {trial}");
+                }
+                // The grid is clean: the next whole run equals a fresh solver's.
+                let (mut again_d, mut again_p, mut again_m) = (Vec::new(), Vec::new(), Vec::new());
+                assert_eq!(d.run_onto(case.goal, &mut again_d, &mut again_p, &mut again_m), Ok(()));
+                let mut fresh = GridDijkstra::new();
+                fresh.force_heap = heap;
+                assert_eq!(fresh.prepare_onto(&case.passable, &case.cost, rows, cols, case.res_m, &in_set), Ok(()));
+                let (mut fresh_d, mut fresh_p, mut fresh_m) = (Vec::new(), Vec::new(), Vec::new());
+                assert_eq!(fresh.run_onto(case.goal, &mut fresh_d, &mut fresh_p, &mut fresh_m), Ok(()));
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!((bits(&again_d), again_p, bits(&again_m)), (bits(&fresh_d), fresh_p, bits(&fresh_m)), "trial {trial}");
+            }
+            d.force_heap = false;
+        }
+        assert!(early > 50, "runs that ended early: {early}");
     }
 
     /// Outputs onto a set of cells are the dense outputs at the set's cells: for the goal's

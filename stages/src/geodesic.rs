@@ -9,9 +9,12 @@
 //! sample of the remaining sub-path, every res, before the path first leaves the reachable set,
 //! else the reachable cell nearest the sub-goal; alternatives: the reachable cell nearest their
 //! goal within the snap radius); stop-snap slots whose goal is within the stop-snap radius
-//! (geodesic) take the agent cell instead. Cost C = 1 + lambda * max(0, rho - D_free); exact
-//! 8-connected Dijkstra from the goal gives D_w and the predecessor map; D_m = res * D_pix along
-//! the predecessor tree. The potential is Phi = w_g D_w on reachable M_eff and
+//! (geodesic: the agent's D_m from the goal is within it on a run that ends once the agent
+//! settles, or on the whole run; the two agree but where a whole run restarts on the heap after
+//! the agent settled, see `GridDijkstra::run_onto_until`; VERSION 2 added the early run) take
+//! the agent cell instead. Cost C = 1 + lambda * max(0, rho - D_free); exact 8-connected
+//! Dijkstra from the goal gives D_w and the predecessor map; D_m = res * D_pix along the
+//! predecessor tree. The potential is Phi = w_g D_w on reachable M_eff and
 //! w_obs D_obs + b_obs elsewhere with b_obs = max finite w_g D_w + 1 (stored as its three scalars).
 //!
 //! Invariants: every retained slot's agent cell reaches its goal (finite D_w); D_w >= D_m; the
@@ -30,7 +33,7 @@ use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
 pub const NAME: &str = "geodesic";
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -76,6 +79,8 @@ pub struct GeodesicScratch {
     /// The runs of the frame by goal cell: slots of a frame often share one (the region
     /// families of a region), and a run is a function of the grid and the goal alone.
     solved: Vec<(usize, Solved)>,
+    /// Outputs of the runs that end at the agent cell (D_w, pred, D_m; see `solve_slot`).
+    partial: (Vec<f32>, Vec<u8>, Vec<f32>),
 }
 
 /// What the stage produced for one frame.
@@ -290,6 +295,24 @@ fn dijkstra_from(goal: usize, s: &mut GeodesicScratch) -> Solved {
     solved
 }
 
+/// Whether the tree path from `goal` to `agent` may be `radius_m` long or shorter: it is never
+/// shorter than the straight line between their cell centres (every step is at least as long as
+/// its displacement; the margin covers the f32 sums).
+fn may_be_within(goal: usize, agent: usize, g: &RasterGeometry, radius_m: f64) -> bool {
+    let (a, b) = (g.center(goal / g.cols, goal % g.cols), g.center(agent / g.cols, agent % g.cols));
+    (a.0 - b.0).hypot(a.1 - b.1) <= radius_m * (1.0 + 1e-3) + g.res_m
+}
+
+/// The agent's D_m from `goal`, by a run that ends once the agent settles (+inf if the run
+/// fails, as a whole run's would).
+fn agent_d_m_early(goal: usize, agent: usize, agent_at: usize, s: &mut GeodesicScratch) -> f64 {
+    let p = &mut s.partial;
+    match s.dijkstra.run_onto_until(goal, agent, &mut p.0, &mut p.1, &mut p.2) {
+        Ok(()) => p.2.get(agent_at).map_or(f64::INFINITY, |&d| f64::from(d)),
+        Err(_) => f64::INFINITY,
+    }
+}
+
 /// A raster of the slot from its values on the reachable set.
 fn on_cells<T: Copy>(fill: T, set: &Arc<CellSet>, values: Arc<Vec<T>>) -> Result<CellValues<T>, String> {
     CellValues::on_cells_shared(fill, set, values).map_err(|e| e.to_string())
@@ -326,9 +349,17 @@ fn solve_slot(
 ) -> Result<GeodesicRow, String> {
     // The agent cell is in M_eff (bev's invariant), hence in the set reachable from it.
     let agent_at = s.reachable.position(agent).ok_or("the agent cell is not effective free space")?;
-    let mut goal = goal;
+    let radius_m = cfg.stop_snap_radius_m;
+    // A stop-snap goal that may be within the radius: the agent's D_m first, from a run that
+    // ends once the agent settles, so that a slot that snaps makes one whole run (from the
+    // agent) instead of two. One that does not snap is decided again on its whole run's D_m
+    // (the same value but where that run restarts on the heap after the agent settled), so no
+    // stored row holds a stop-snap D_m within the radius.
+    let snaps_early =
+        cand.stop_snap && goal != agent && may_be_within(goal, agent, g, radius_m) && agent_d_m_early(goal, agent, agent_at, s) <= radius_m;
+    let mut goal = if snaps_early { agent } else { goal };
     let mut sol = dijkstra_from(goal, s);
-    let stop_snapped = cand.stop_snap && f64::from(sol.d_m[agent_at]) <= cfg.stop_snap_radius_m;
+    let stop_snapped = snaps_early || (cand.stop_snap && f64::from(sol.d_m[agent_at]) <= radius_m);
     if stop_snapped && goal != agent {
         goal = agent;
         sol = dijkstra_from(goal, s);

@@ -380,3 +380,42 @@ fn the_field_of_a_shared_run_is_reused_only_when_it_is_the_same() {
     assert_eq!(dense(&again), dense(&field_row(&rows[4], &g, &slower, &mut FieldScratch::default()).unwrap()));
     assert_ne!(dense(&again), fields[4]);
 }
+
+/// A stop-snap slot snaps exactly when its goal's whole run puts the agent within the radius
+/// (the early-ending run decides as the whole run does), and a slot that does not snap stores a
+/// D_m beyond it; on the bucket queue (the defaults) and on the binary heap (a cost ratio too
+/// large for the buckets).
+#[test]
+fn stop_snap_decisions_follow_the_whole_run() {
+    let g = geometry();
+    let mut state = 11u64;
+    let mut unit = || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (state >> 33) as f64 / (1u64 << 31) as f64
+    };
+    let (mut snapped, mut kept) = (0, 0);
+    for trial in 0..60 {
+        let cfg =
+            if trial % 2 == 0 { GeodesicConfig::default() } else { GeodesicConfig { lambda_safe_per_m: 1e7, ..GeodesicConfig::default() } };
+        let mut eff: Vec<bool> = (0..g.cells()).map(|_| unit() < 0.8).collect();
+        eff[g.idx(0, g.k)] = true;
+        let bev = bev_from_eff(&g, &eff);
+        let goal = [0.2 + 1.3 * unit() as f32, 1.4 * unit() as f32 - 0.7];
+        let frame = |stop_snap: bool| {
+            let slots = [slot(0, "anchor", [3.0, 0.0], false), slot(1, "toward_object", goal, stop_snap)];
+            geodesic_frame(&bev, &slots, "s", 2, &g, &cfg, &mut GeodesicScratch::default()).rows
+        };
+        let (with_snap, whole) = (frame(true), frame(false));
+        let (Some(row), Some(reference)) = (with_snap.get(1), whole.get(1)) else { continue };
+        let want = f64::from(reference.agent_d_m) <= cfg.stop_snap_radius_m;
+        assert_eq!(row.stop_snapped, want, "trial {trial}: whole-run D_m {}", reference.agent_d_m);
+        if want {
+            assert_eq!((row.goal_row, row.goal_col, row.agent_d_m), (row.agent_row, row.agent_col, 0.0));
+            snapped += 1;
+        } else {
+            assert_eq!(row.agent_d_m.to_bits(), reference.agent_d_m.to_bits());
+            kept += 1;
+        }
+    }
+    assert!(snapped > 5 && kept > 5, "both outcomes covered: {snapped} / {kept}");
+}
