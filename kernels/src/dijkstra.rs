@@ -799,8 +799,9 @@ impl GridDijkstra {
                 // range: start again on the binary heap, which gives the same distances.
                 self.grid.reset_all();
                 self.run_heap(goal_p, stop_p);
-                // Every cell the heap queued was settled (it runs until the queue is empty), so
-                // writing the settled cells out leaves the grid as `reset_all` would.
+                // The cells the heap queued were settled, or (a run with a stop) put back to
+                // +inf by its drain, so writing the settled cells out leaves the grid as
+                // `reset_all` would.
                 let order = self.heap_order.iter().map(|&(u, field)| (u as usize, usize::from(field)));
                 write_outputs(&mut self.grid, &mut self.tree_cells, order, &mut out)
             }
@@ -1540,15 +1541,18 @@ mod tests {
     }
 
     /// A run that stops once a cell is settled gives that cell (and every cell it settled) the
-    /// values of the whole run, settles a prefix of the whole run's cells, and leaves the grid as
-    /// a whole run does (the next runs equal those of a fresh solver); bucket and heap paths,
-    /// with stops near, far, unreached and at the goal itself.
+    /// values of the whole run, settles a prefix of the whole run's cells, and leaves the grid
+    /// clean (the next bucket-queue run equals a fresh solver's); on the bucket path, on the heap
+    /// path, and on runs that leave the buckets for the heap mid-way (a low key limit: there only
+    /// the distances must agree, ties may fall otherwise), with stops near, far, unreached and at
+    /// the goal itself.
     #[test]
     fn runs_ending_at_a_settled_cell_agree_with_whole_runs() {
         let mut rng = SplitMix64::new(0x5709);
         let mut d = GridDijkstra::new();
         let mut early = 0;
-        for trial in 0..120 {
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for trial in 0..150 {
             let (rows, cols) = [(1, 1), (7, 9), (20, 31), (51, 101)][trial % 4];
             let case = random_case(&mut rng, rows, cols, [0.4, 0.7, 1.0][trial % 3]);
             let n = rows * cols;
@@ -1560,45 +1564,50 @@ mod tests {
             assert_eq!(d.prepare_onto(&case.passable, &case.cost, rows, cols, case.res_m, &in_set), Ok(()));
             let (mut whole_d, mut whole_p, mut whole_m) = (Vec::new(), Vec::new(), Vec::new());
             assert_eq!(d.run_onto(case.goal, &mut whole_d, &mut whole_p, &mut whole_m), Ok(()));
+            let mut fresh = GridDijkstra::new();
+            assert_eq!(fresh.prepare_onto(&case.passable, &case.cost, rows, cols, case.res_m, &in_set), Ok(()));
+            let (mut fresh_d, mut fresh_p, mut fresh_m) = (Vec::new(), Vec::new(), Vec::new());
+            assert_eq!(fresh.run_onto(case.goal, &mut fresh_d, &mut fresh_p, &mut fresh_m), Ok(()));
             let stop = match trial % 5 {
                 0 => case.goal,
                 1 => rng.below(n),
                 _ => settled[rng.below(settled.len())] as usize,
             };
-            for heap in [false, true] {
-                d.force_heap = heap;
+            for mode in 0..3 {
+                d.force_heap = mode == 1;
+                d.key_limit_override = (mode == 2).then(|| 1 + rng.below(40) as u64);
                 let (mut ds, mut ps, mut ms) = (Vec::new(), Vec::new(), Vec::new());
                 assert_eq!(d.run_onto_until(case.goal, stop, &mut ds, &mut ps, &mut ms), Ok(()));
                 let got: Vec<usize> = (0..ds.len()).filter(|&i| ds[i].is_finite()).collect();
                 early += usize::from(got.len() < whole_d.len());
-                if in_set[stop] {
-                    let at = position(stop);
-                    assert_eq!((ds[at].to_bits(), ps[at], ms[at].to_bits()), (whole_d[at].to_bits(), whole_p[at], whole_m[at].to_bits()));
-                } else {
+                if !in_set[stop] {
                     assert_eq!(got.len(), whole_d.len(), "an unreached stop runs to the end");
                 }
                 for &i in &got {
-                    assert_eq!((ds[i].to_bits(), ps[i], ms[i].to_bits()), (whole_d[i].to_bits(), whole_p[i], whole_m[i].to_bits()));
+                    assert_eq!(ds[i].to_bits(), whole_d[i].to_bits(), "trial {trial} mode {mode}");
+                    if mode < 2 {
+                        assert_eq!((ps[i], ms[i].to_bits()), (whole_p[i], whole_m[i].to_bits()), "trial {trial} mode {mode}");
+                    }
                 }
                 // Every cell nearer the goal than the stop was settled before it.
                 if in_set[stop] {
                     let limit = whole_d[position(stop)];
+                    assert!(ds[position(stop)].is_finite(), "trial {trial}: the stop is settled");
                     assert!(whole_d.iter().zip(&ds).all(|(w, e)| *w >= limit || e.is_finite()), "trial {trial}");
                 }
-                // The grid is clean: the next whole run equals a fresh solver's.
+                // The grid is clean: the next bucket-queue run equals a fresh solver's.
+                d.force_heap = false;
+                d.key_limit_override = None;
                 let (mut again_d, mut again_p, mut again_m) = (Vec::new(), Vec::new(), Vec::new());
                 assert_eq!(d.run_onto(case.goal, &mut again_d, &mut again_p, &mut again_m), Ok(()));
-                let mut fresh = GridDijkstra::new();
-                fresh.force_heap = heap;
-                assert_eq!(fresh.prepare_onto(&case.passable, &case.cost, rows, cols, case.res_m, &in_set), Ok(()));
-                let (mut fresh_d, mut fresh_p, mut fresh_m) = (Vec::new(), Vec::new(), Vec::new());
-                assert_eq!(fresh.run_onto(case.goal, &mut fresh_d, &mut fresh_p, &mut fresh_m), Ok(()));
-                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!((bits(&again_d), again_p, bits(&again_m)), (bits(&fresh_d), fresh_p, bits(&fresh_m)), "trial {trial}");
+                assert_eq!(
+                    (bits(&again_d), &again_p, bits(&again_m)),
+                    (bits(&fresh_d), &fresh_p, bits(&fresh_m)),
+                    "trial {trial} mode {mode}"
+                );
             }
-            d.force_heap = false;
         }
-        assert!(early > 50, "runs that ended early: {early}");
+        assert!(early > 60, "runs that ended early: {early}");
     }
 
     /// Outputs onto a set of cells are the dense outputs at the set's cells: for the goal's

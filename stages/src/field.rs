@@ -151,7 +151,8 @@ impl FieldScratch {
             self.cell_row_col.extend((0..g.rows).flat_map(|r| (0..g.cols).map(move |c| [r as u16, c as u16])));
         }
         // The previous frame's rows hold the last escape field: a fresh one (reusing the old
-        // buffer only if no row kept it).
+        // buffer only if no row kept it, nor the last slot's cached field).
+        self.last_slot = None;
         let mut escape = Arc::get_mut(&mut self.escape).map(std::mem::take).unwrap_or_default();
         // Squared distances are exact in f32 below 2^24 (as in the EDT's narrow mode).
         let max_d2 = (g.rows - 1).pow(2) + (g.cols - 1).pow(2);
@@ -190,7 +191,6 @@ impl FieldScratch {
         (self.escape, self.escape_f16) = (Arc::new(escape), Arc::new(escape_f16));
         stencils(reachable, g, (1.0 / g.res_m) as f32, &mut self.stencils);
         self.reachable = Some(reachable.clone());
-        self.last_slot = None;
     }
 }
 

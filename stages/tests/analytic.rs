@@ -374,6 +374,26 @@ fn the_field_of_a_shared_run_is_reused_only_when_it_is_the_same() {
     }
     assert_eq!(fields[1], fields[2]);
     assert_ne!(fields[2], fields[3], "w_g changes the field (epsilon 0.5)");
+    // Slot 2 got slot 1's stored values (reused, not recomputed); the same rows again under
+    // another v_norm, epsilon or dtype through the same scratch are computed anew.
+    let values_of = |f: &cofls_schemas::FieldRow| match &f.field {
+        cofls_schemas::FieldValues::F16(v) => v.shared_values().as_ptr() as usize,
+        cofls_schemas::FieldValues::F32(v) => v.shared_values().as_ptr() as usize,
+    };
+    let (one, two) = (field_row(&rows[1], &g, &cfg, &mut reused).unwrap(), field_row(&rows[2], &g, &cfg, &mut reused).unwrap());
+    assert_eq!(values_of(&one), values_of(&two));
+    let others = [
+        FieldConfig { v_norm: 2.0, ..cfg.clone() },
+        FieldConfig { epsilon: 0.25, ..cfg.clone() },
+        FieldConfig { dtype: cofls_stages::field::StoredDtype::F32, ..cfg.clone() },
+    ];
+    for other in &others {
+        // Right after the same row under `cfg`, whose stored values the scratch holds.
+        field_row(&rows[2], &g, &cfg, &mut reused).unwrap();
+        let got = field_row(&rows[2], &g, other, &mut reused).unwrap();
+        assert_eq!(dense(&got), dense(&field_row(&rows[2], &g, other, &mut FieldScratch::default()).unwrap()), "{other:?}");
+        assert_ne!(dense(&got), fields[2], "{other:?} changes the field");
+    }
     // The same row again with another escape speed: the escape field is new, so is the row's.
     let slower = FieldConfig { escape_speed: 0.5, ..cfg };
     let again = field_row(&rows[4], &g, &slower, &mut reused).unwrap();
@@ -384,7 +404,9 @@ fn the_field_of_a_shared_run_is_reused_only_when_it_is_the_same() {
 /// A stop-snap slot snaps exactly when its goal's whole run puts the agent within the radius
 /// (the early-ending run decides as the whole run does), and a slot that does not snap stores a
 /// D_m beyond it; on the bucket queue (the defaults) and on the binary heap (a cost ratio too
-/// large for the buckets).
+/// large for the buckets), with goals in the agent's cell too. (The one case where the early run
+/// and the whole run may disagree, a whole run restarting on the heap after the agent settled,
+/// is not built here: the kernel's tests cover such restarts.)
 #[test]
 fn stop_snap_decisions_follow_the_whole_run() {
     let g = geometry();
@@ -400,7 +422,8 @@ fn stop_snap_decisions_follow_the_whole_run() {
         let mut eff: Vec<bool> = (0..g.cells()).map(|_| unit() < 0.8).collect();
         eff[g.idx(0, g.k)] = true;
         let bev = bev_from_eff(&g, &eff);
-        let goal = [0.2 + 1.3 * unit() as f32, 1.4 * unit() as f32 - 0.7];
+        // Every fifth goal in the agent's own cell (which snaps without an early run).
+        let goal = if trial % 5 == 0 { [0.02, 0.0] } else { [0.2 + 1.3 * unit() as f32, 1.4 * unit() as f32 - 0.7] };
         let frame = |stop_snap: bool| {
             let slots = [slot(0, "anchor", [3.0, 0.0], false), slot(1, "toward_object", goal, stop_snap)];
             geodesic_frame(&bev, &slots, "s", 2, &g, &cfg, &mut GeodesicScratch::default()).rows
@@ -418,4 +441,31 @@ fn stop_snap_decisions_follow_the_whole_run() {
         }
     }
     assert!(snapped > 5 && kept > 5, "both outcomes covered: {snapped} / {kept}");
+}
+
+/// A scratch reused from frame to frame forgets the previous frame's runs: two frames whose
+/// slots share goal cells but not their grids give, through one scratch, the rows each gives
+/// through a fresh one.
+#[test]
+fn a_reused_geodesic_scratch_forgets_the_previous_frame() {
+    let g = geometry();
+    let open = vec![true; g.cells()];
+    let mut walled = open.clone();
+    (0..g.cols - 10).for_each(|c| walled[g.idx(20, c)] = false);
+    let slots = [slot(0, "anchor", [3.0, 0.0], false), slot(1, "enter_region", [2.5, 1.0], false)];
+    let cfg = GeodesicConfig::default();
+    let mut reused = GeodesicScratch::default();
+    for eff in [&open, &walled, &open] {
+        let bev = bev_from_eff(&g, eff);
+        let got = geodesic_frame(&bev, &slots, "s", 2, &g, &cfg, &mut reused).rows;
+        let want = geodesic_frame(&bev, &slots, "s", 2, &g, &cfg, &mut GeodesicScratch::default()).rows;
+        assert_eq!(got.len(), 2);
+        for (a, b) in got.iter().zip(&want) {
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                (bits(a.d_w.values()), bits(a.d_m.values()), a.pred.values()),
+                (bits(b.d_w.values()), bits(b.d_m.values()), b.pred.values())
+            );
+        }
+    }
 }
