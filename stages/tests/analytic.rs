@@ -73,6 +73,15 @@ fn solve(g: &RasterGeometry, eff: &[bool], slots: &[SlotRow]) -> Vec<GeodesicRow
     out.rows
 }
 
+/// A deterministic generator of uniform numbers in [0, 1) (a 64-bit LCG's high bits).
+fn uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed;
+    move || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (state >> 33) as f64 / (1u64 << 31) as f64
+    }
+}
+
 fn traj_points(t: &cofls_schemas::TargetRow) -> Vec<[f32; 2]> {
     t.trajectory.chunks(2).map(|p| [p[0], p[1]]).collect()
 }
@@ -234,11 +243,7 @@ fn alternatives_ground_in_rank_order_and_failures_are_rejected() {
 #[test]
 fn kept_escape_sites_change_no_field() {
     let g = geometry();
-    let mut state = 5u64;
-    let mut unit = || {
-        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (state >> 33) as f64 / (1u64 << 31) as f64
-    };
+    let mut unit = uniform(5u64);
     let (mut with_memo, mut without) = (0, 0);
     for trial in 0..24 {
         let density = [0.55, 0.7, 0.9][trial % 3];
@@ -410,11 +415,7 @@ fn the_field_of_a_shared_run_is_reused_only_when_it_is_the_same() {
 #[test]
 fn stop_snap_decisions_follow_the_whole_run() {
     let g = geometry();
-    let mut state = 11u64;
-    let mut unit = || {
-        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (state >> 33) as f64 / (1u64 << 31) as f64
-    };
+    let mut unit = uniform(11u64);
     let (mut snapped, mut kept) = (0, 0);
     for trial in 0..60 {
         let cfg =
