@@ -2,8 +2,9 @@
 //!
 //! Input: a row-major `rows x cols` mask `is_site`. Outputs: `dist[i]`, the Euclidean distance in
 //! cells from cell `i` to the nearest site (0 at sites, `f32::INFINITY` when the grid has no site),
-//! and optionally `nearest[i]`, the index of one nearest site (`u32::MAX` when there is none).
-//! Cells outside the grid are never sites.
+//! and optionally one nearest site of every cell: its index `nearest[i]` (`u32::MAX` when there is
+//! none; [`Edt::run`]) or its offset `(site row - row, site column - column)` (`[0, 0]` when there
+//! is none; [`Edt::run_offsets`]). Cells outside the grid are never sites.
 //!
 //! Invariants:
 //! - Squared distances are computed in exact integer arithmetic, and `dist[i]` is bit-identical to
@@ -168,6 +169,67 @@ struct Parabola {
     /// `h + col^2`.
     f: i64,
     start: i64,
+}
+
+/// The nearest-site output of a run: none ([`NoSite`]), a site index (`u32`) or a site offset
+/// (`[i16; 2]`), written per cell from the cell's and the site's row and column.
+trait Site: Copy + Default {
+    /// Whether the run writes this output at all.
+    const WRITTEN: bool;
+    /// The value of a grid without sites.
+    const NONE: Self;
+    /// The value at cell `(row, col)` of a `cols`-wide grid whose nearest site is `(site_row, site_col)`.
+    fn of(row: i64, col: i64, site_row: i64, site_col: i64, cols: i64) -> Self;
+    /// The writer's scratch row of this type (see `RowPass::row_dist`).
+    fn scratch(rows: &mut SiteRows) -> &mut Vec<Self>;
+}
+
+/// The writer's scratch rows of the site outputs, one per type.
+#[derive(Debug, Default, Clone)]
+struct SiteRows {
+    none: Vec<NoSite>,
+    index: Vec<u32>,
+    offset: Vec<[i16; 2]>,
+}
+
+/// No nearest-site output.
+#[derive(Debug, Default, Clone, Copy)]
+struct NoSite;
+
+impl Site for NoSite {
+    const WRITTEN: bool = false;
+    const NONE: Self = NoSite;
+    #[inline(always)]
+    fn of(_: i64, _: i64, _: i64, _: i64, _: i64) -> Self {
+        NoSite
+    }
+    fn scratch(rows: &mut SiteRows) -> &mut Vec<Self> {
+        &mut rows.none
+    }
+}
+
+impl Site for u32 {
+    const WRITTEN: bool = true;
+    const NONE: Self = u32::MAX;
+    #[inline(always)]
+    fn of(_: i64, _: i64, site_row: i64, site_col: i64, cols: i64) -> Self {
+        site_row.wrapping_mul(cols).wrapping_add(site_col) as u32
+    }
+    fn scratch(rows: &mut SiteRows) -> &mut Vec<Self> {
+        &mut rows.index
+    }
+}
+
+impl Site for [i16; 2] {
+    const WRITTEN: bool = true;
+    const NONE: Self = [0, 0];
+    #[inline(always)]
+    fn of(row: i64, col: i64, site_row: i64, site_col: i64, _: i64) -> Self {
+        [site_row.wrapping_sub(row) as i16, site_col.wrapping_sub(col) as i16]
+    }
+    fn scratch(rows: &mut SiteRows) -> &mut Vec<Self> {
+        &mut rows.offset
+    }
 }
 
 /// `ceil(2^64 / d)` for `d >= 2`. With `m = ceil(2^64 / d) = (2^64 + e) / d`, `0 <= e < d`:
@@ -349,7 +411,7 @@ struct RowPass {
     /// The writer's output for the last row (`cols + BLOCK`: blocks run past the row end; the
     /// other rows run into the next row, which is written later).
     row_dist: Vec<f32>,
-    row_nearest: Vec<u32>,
+    row_sites: SiteRows,
     /// `reciprocal(2 k)` at index `k` (index 0 unused), for `k` up to the current `cols` rounded
     /// up to a power of two.
     reciprocals: Vec<u64>,
@@ -397,13 +459,34 @@ impl Edt {
     /// If a slice length differs from `rows * cols`, if a side is `2^29` cells or more, or if
     /// `rows * cols > u32::MAX` (site indices must fit `u32` with `u32::MAX` kept for "none").
     pub fn run(&mut self, is_site: &[bool], rows: usize, cols: usize, dist: &mut [f32], nearest: Option<&mut [u32]>) {
+        assert!(rows.saturating_mul(cols) <= u32::MAX as usize, "grid has more than u32::MAX cells");
+        match nearest {
+            Some(nearest) => self.run_with(is_site, rows, cols, dist, nearest),
+            None => self.run_with::<NoSite>(is_site, rows, cols, dist, &mut []),
+        }
+    }
+
+    /// [`Edt::run`] with the offset `(site row - row, site column - column)` of every cell's
+    /// nearest site (the site of [`Edt::run`]'s `nearest`) into `offsets`; `[0, 0]` at the sites,
+    /// and everywhere when the grid has no site.
+    ///
+    /// # Panics
+    /// As [`Edt::run`], and if a side is more than `2^15` cells (offsets must fit `i16`).
+    pub fn run_offsets(&mut self, is_site: &[bool], rows: usize, cols: usize, dist: &mut [f32], offsets: &mut [[i16; 2]]) {
+        const MAX_OFFSET_SIDE: usize = i16::MAX as usize + 1;
+        assert!(rows <= MAX_OFFSET_SIDE && cols <= MAX_OFFSET_SIDE, "grid side too large for i16 offsets");
+        self.run_with(is_site, rows, cols, dist, offsets);
+    }
+
+    /// The checks and the dispatch by lane type and mode, for one site output (`nearest` is
+    /// empty for [`NoSite`]).
+    fn run_with<S: Site>(&mut self, is_site: &[bool], rows: usize, cols: usize, dist: &mut [f32], nearest: &mut [S]) {
         let cells = rows.saturating_mul(cols);
         assert!(rows < MAX_SIDE_CELLS && cols < MAX_SIDE_CELLS, "grid side too large");
-        assert!(cells <= u32::MAX as usize, "grid has more than u32::MAX cells");
         assert_eq!(is_site.len(), cells, "is_site length");
         assert_eq!(dist.len(), cells, "dist length");
-        if let Some(n) = nearest.as_deref() {
-            assert_eq!(n.len(), cells, "nearest length");
+        if S::WRITTEN {
+            assert_eq!(nearest.len(), cells, "nearest length");
         }
         if cells == 0 {
             return;
@@ -415,10 +498,10 @@ impl Edt {
         let wide = max_d2 >= F32_EXACT_INT_LIMIT || self.force_wide();
         let p = &mut self.rows;
         match (rows <= usize::from(u8::MAX), rows <= i16::MAX as usize, wide) {
-            (true, _, false) => run_passes::<u8, false>(&mut self.bytes, p, is_site, rows, cols, dist, nearest),
-            (false, _, false) => run_passes::<i16, false>(&mut self.shorts, p, is_site, rows, cols, dist, nearest),
-            (_, true, true) => run_passes::<i16, true>(&mut self.shorts, p, is_site, rows, cols, dist, nearest),
-            (_, false, true) => run_passes::<i32, true>(&mut self.ints, p, is_site, rows, cols, dist, nearest),
+            (true, _, false) => run_passes::<u8, S, false>(&mut self.bytes, p, is_site, rows, cols, dist, nearest),
+            (false, _, false) => run_passes::<i16, S, false>(&mut self.shorts, p, is_site, rows, cols, dist, nearest),
+            (_, true, true) => run_passes::<i16, S, true>(&mut self.shorts, p, is_site, rows, cols, dist, nearest),
+            (_, false, true) => run_passes::<i32, S, true>(&mut self.ints, p, is_site, rows, cols, dist, nearest),
         }
     }
 
@@ -431,15 +514,16 @@ impl Edt {
     }
 }
 
-/// Both passes for one lane type; `WIDE`: integer divisions and scalar f64 square roots.
-fn run_passes<D: Dist, const WIDE: bool>(
+/// Both passes for one lane type and site output; `WIDE`: integer divisions and scalar f64
+/// square roots.
+fn run_passes<D: Dist, S: Site, const WIDE: bool>(
     v: &mut VerticalPass<D>,
     p: &mut RowPass,
     is_site: &[bool],
     rows: usize,
     cols: usize,
     dist: &mut [f32],
-    mut nearest: Option<&mut [u32]>,
+    nearest: &mut [S],
 ) {
     let cells = rows * cols;
     let words = cols / 64 + 1;
@@ -465,9 +549,7 @@ fn run_passes<D: Dist, const WIDE: bool>(
     }
     if !any_site {
         dist.fill(f32::INFINITY);
-        if let Some(n) = nearest.as_deref_mut() {
-            n.fill(u32::MAX);
-        }
+        nearest.fill(S::NONE);
         return;
     }
     // Power-of-two sizes: see `RowPass::build_envelope`.
@@ -496,7 +578,9 @@ fn run_passes<D: Dist, const WIDE: bool>(
     fit(&mut p.dominated_bits, words);
     fit(&mut p.envelope, (cols + 1).next_power_of_two());
     fit(&mut p.row_dist, cols + BLOCK);
-    fit(&mut p.row_nearest, cols + BLOCK);
+    if S::WRITTEN {
+        fit(S::scratch(&mut p.row_sites), cols + BLOCK);
+    }
     // Pass 2 top-down, fused with the downward sweep: a row's blocks may run into the next row,
     // which is written afterwards.
     for r in 0..rows {
@@ -521,19 +605,16 @@ fn run_passes<D: Dist, const WIDE: bool>(
         // Where the writer's blocks may go: on into the next rows, or the scratch row at the end.
         let direct = WIDE || span.end + BLOCK <= cells;
         let out_end = if WIDE { span.end } else { span.end + BLOCK };
-        match nearest.as_deref_mut() {
-            Some(n) => emit_row::<D, true, WIDE>(p, len, &v.site_row, span, direct, out_end, dist, n),
-            None => emit_row::<D, false, WIDE>(p, len, &v.site_row, span, direct, out_end, dist, &mut []),
-        }
+        emit_row::<D, S, WIDE>(p, len, &v.site_row, span, direct, out_end, dist, nearest);
     }
 }
 
-/// The distances (and with `NEAREST` the nearest sites) of the row at `span` from the first
+/// The distances (and the nearest sites, if `S` is written) of the row at `span` from the first
 /// `len + 1` entries of the envelope: written in place up to `out_end` when `direct` (the blocks
 /// may run into the next rows, written afterwards), else through the scratch row; then the run
 /// interiors.
 #[allow(clippy::too_many_arguments)]
-fn emit_row<D: Dist, const NEAREST: bool, const WIDE: bool>(
+fn emit_row<D: Dist, S: Site, const WIDE: bool>(
     p: &mut RowPass,
     len: usize,
     site_row: &[D],
@@ -541,23 +622,24 @@ fn emit_row<D: Dist, const NEAREST: bool, const WIDE: bool>(
     direct: bool,
     out_end: usize,
     dist: &mut [f32],
-    nearest: &mut [u32],
+    nearest: &mut [S],
 ) {
     let (cols, r) = (span.len(), span.start / span.len().max(1));
     let envelope = &p.envelope[..=len];
     if direct {
-        let n_out = if NEAREST { &mut nearest[span.start..out_end] } else { &mut [] };
-        write_row::<D, NEAREST, WIDE>(envelope, site_row, &mut dist[span.start..out_end], n_out);
+        let n_out = if S::WRITTEN { &mut nearest[span.start..out_end] } else { &mut [] };
+        write_row::<D, S, WIDE>(envelope, site_row, r, &mut dist[span.start..out_end], n_out);
     } else {
-        let n_out = if NEAREST { &mut p.row_nearest[..] } else { &mut [] };
-        write_row::<D, NEAREST, WIDE>(envelope, site_row, &mut p.row_dist, n_out);
+        let row_sites = S::scratch(&mut p.row_sites);
+        let n_out = if S::WRITTEN { &mut row_sites[..] } else { &mut [] };
+        write_row::<D, S, WIDE>(envelope, site_row, r, &mut p.row_dist, n_out);
         dist[span.clone()].copy_from_slice(&p.row_dist[..cols]);
-        if NEAREST {
-            nearest[span.clone()].copy_from_slice(&p.row_nearest[..cols]);
+        if S::WRITTEN {
+            nearest[span.clone()].copy_from_slice(&row_sites[..cols]);
         }
     }
-    let n_row = if NEAREST { &mut nearest[span.clone()] } else { &mut [] };
-    p.fill_interiors::<NEAREST>(r, &mut dist[span], n_row);
+    let n_row = if S::WRITTEN { &mut nearest[span.clone()] } else { &mut [] };
+    p.fill_interiors::<S>(r, &mut dist[span], n_row);
 }
 
 impl RowPass {
@@ -666,9 +748,9 @@ impl RowPass {
     /// Run interiors (left out of the envelope): distance 0, nearest = the cell itself. One fill
     /// per run of interior bits (a run crossing a word boundary takes two).
     #[inline(always)]
-    fn fill_interiors<const NEAREST: bool>(&self, r: usize, dist_row: &mut [f32], nearest_row: &mut [u32]) {
+    fn fill_interiors<S: Site>(&self, r: usize, dist_row: &mut [f32], nearest_row: &mut [S]) {
         let cols = dist_row.len();
-        let row_base = (r * cols) as u32;
+        let (row, cols_i) = (r as i64, cols as i64);
         for (w, &word) in self.interiors.iter().enumerate() {
             let mut bits = word;
             while bits != 0 {
@@ -678,10 +760,9 @@ impl RowPass {
                 bits &= bits.wrapping_add(bits & bits.wrapping_neg());
                 let run = w * 64 + first..w * 64 + first + len;
                 dist_row[run.clone()].fill(0.0);
-                if NEAREST {
-                    let start = row_base.wrapping_add(run.start as u32);
-                    for (i, n) in nearest_row[run].iter_mut().enumerate() {
-                        *n = start.wrapping_add(i as u32);
+                if S::WRITTEN {
+                    for (c, n) in (run.start as i64..).zip(&mut nearest_row[run]) {
+                        *n = S::of(row, c, row, c, cols_i);
                     }
                 }
             }
@@ -696,26 +777,29 @@ impl RowPass {
 /// or landing past the row; a parabola owning more than a block loops. Wide mode: one exact
 /// scalar value per column. `site_row` (power-of-two length) gives each column's site row.
 #[inline(never)]
-fn write_row<D: Dist, const NEAREST: bool, const WIDE: bool>(
+fn write_row<D: Dist, S: Site, const WIDE: bool>(
     envelope: &[Parabola],
     site_row: &[D],
+    r: usize,
     row_dist: &mut [f32],
-    row_nearest: &mut [u32],
+    row_nearest: &mut [S],
 ) {
     let Some(sr_mask) = site_row.len().checked_sub(1) else { return };
     let cols = envelope.last().map_or(0, |p| p.start);
+    let row = r as i64;
     for pair in envelope.windows(2) {
         let (p, next) = (pair[0], pair[1]);
         let (start, end) = (p.start as usize, next.start as usize);
         let h = p.f.wrapping_sub(p.col.wrapping_mul(p.col));
-        let site = if NEAREST { site_row[p.col as usize & sr_mask].get().wrapping_mul(cols).wrapping_add(p.col) as u32 } else { 0 };
+        let s_row = if S::WRITTEN { site_row[p.col as usize & sr_mask].get() } else { 0 };
+        let site_at = |x: usize| S::of(row, x as i64, s_row, p.col, cols);
         if WIDE {
             for x in start..end {
                 let dx = (x as i64).wrapping_sub(p.col);
                 let d2 = h.wrapping_add(dx.wrapping_mul(dx));
                 row_dist[x] = (d2 as f64).sqrt() as f32;
-                if NEAREST {
-                    row_nearest[x] = site;
+                if S::WRITTEN {
+                    row_nearest[x] = site_at(x);
                 }
             }
             continue;
@@ -728,8 +812,10 @@ fn write_row<D: Dist, const NEAREST: bool, const WIDE: bool>(
                 let dx = dx0 + lane;
                 *d = (h + dx * dx).sqrt();
             }
-            if NEAREST {
-                row_nearest[x..x + BLOCK].fill(site);
+            if S::WRITTEN {
+                for (k, n) in row_nearest[x..x + BLOCK].iter_mut().enumerate() {
+                    *n = site_at(x + k);
+                }
             }
             x += BLOCK;
             if x >= end {
@@ -792,6 +878,28 @@ mod tests {
         let mut dist2 = vec![-1.0f32; rows * cols];
         edt.run(is_site, rows, cols, &mut dist2, None);
         assert!(dist.iter().zip(&dist2).all(|(a, b)| a.to_bits() == b.to_bits()));
+        if rows.max(cols) <= 1 << 15 {
+            check_offsets(edt, is_site, rows, cols, &want_dist, &want_nearest);
+        }
+    }
+
+    /// `run_offsets` gives the same distances and the offsets of the same nearest sites (`[0, 0]`
+    /// when there is none).
+    fn check_offsets(edt: &mut Edt, is_site: &[bool], rows: usize, cols: usize, want_dist: &[f32], want_nearest: &[u32]) {
+        let mut dist = vec![-1.0f32; rows * cols];
+        let mut offsets = vec![[7i16, -7]; rows * cols];
+        edt.run_offsets(is_site, rows, cols, &mut dist, &mut offsets);
+        for i in 0..rows * cols {
+            assert_eq!(dist[i].to_bits(), want_dist[i].to_bits(), "offsets run: dist at {i} of {rows}x{cols}");
+            let want = match want_nearest[i] {
+                u32::MAX => [0, 0],
+                site => {
+                    let (site, i) = (site as usize, i);
+                    [((site / cols) as i64 - (i / cols) as i64) as i16, ((site % cols) as i64 - (i % cols) as i64) as i16]
+                }
+            };
+            assert_eq!(offsets[i], want, "offset at {i} of {rows}x{cols}");
+        }
     }
 
     fn random_mask(rng: &mut SplitMix64, cells: usize, density: f64) -> Vec<bool> {
@@ -867,6 +975,9 @@ mod tests {
         edt.run(&[false; 12], 3, 4, &mut dist, Some(&mut nearest));
         assert!(dist.iter().all(|d| *d == f32::INFINITY));
         assert!(nearest.iter().all(|n| *n == u32::MAX));
+        let mut offsets = vec![[1, 1]; 12];
+        edt.run_offsets(&[false; 12], 3, 4, &mut dist, &mut offsets);
+        assert!(offsets.iter().all(|o| *o == [0, 0]));
     }
 
     #[test]
@@ -881,6 +992,8 @@ mod tests {
             let mut dist = vec![0.0; rows * cols];
             let mut nearest = vec![0; rows * cols];
             edt.run(&mask, rows, cols, &mut dist, Some(&mut nearest));
+            let mut offsets = vec![[0i16; 2]; rows * cols];
+            edt.run_offsets(&mask, rows, cols, &mut vec![0.0; rows * cols], &mut offsets);
             let sites: Vec<(i64, i64)> = (0..rows * cols).filter(|&i| mask[i]).map(|i| ((i / cols) as i64, (i % cols) as i64)).collect();
             for i in (0..rows * cols).step_by(97) {
                 let (r, c) = ((i / cols) as i64, (i % cols) as i64);
@@ -891,6 +1004,8 @@ mod tests {
                 };
                 assert_eq!(dist[i].to_bits(), want_d.to_bits());
                 assert_eq!(nearest[i], want_n);
+                let want_offset = best.map_or([0, 0], |(_, sc, sr)| [(sr - r) as i16, (sc - c) as i16]);
+                assert_eq!(offsets[i], want_offset);
             }
         }
     }
@@ -946,8 +1061,9 @@ mod tests {
             let mask = random_mask(&mut rng, rows * cols, density);
             check_against_brute_force(&mut edt, &mask, rows, cols);
         }
-        // Few sites far apart (the brute force stays cheap): 32-bit lanes.
-        for &(rows, cols) in &[(33_000, 1), (40_000, 2)] {
+        // Few sites far apart (the brute force stays cheap): 32-bit lanes (with offsets up to
+        // the largest side they allow).
+        for &(rows, cols) in &[(1 << 15, 1), (33_000, 1), (40_000, 2)] {
             let mut mask = vec![false; rows * cols];
             for _ in 0..3 {
                 mask[rng.below(rows * cols)] = true;

@@ -439,9 +439,10 @@ pub struct BevRow {
     pub d_free: Vec<f32>,
     /// Metres from each cell to the nearest M_eff cell (0 inside M_eff).
     pub d_obs: Vec<f32>,
-    /// In memory only: the index of the nearest M_eff cell of every cell (D_obs's sites, by the
-    /// EDT's tie rule), for the field stage's escape vectors when all of M_eff is reachable.
-    pub nearest_eff: Memo<Vec<u32>>,
+    /// In memory only: the offset (rows, columns) from every cell to its nearest M_eff cell
+    /// (D_obs's sites, by the EDT's tie rule), for the field stage's escape vectors when all of
+    /// M_eff is reachable.
+    pub nearest_eff: Memo<Vec<[i16; 2]>>,
 }
 
 impl Table for BevRow {
@@ -526,10 +527,10 @@ pub struct GeodesicRow {
     pub d_m: CellValues<f32>,
     /// Predecessor code per cell (see [`PRED_STEPS`]); [`PRED_NONE`] off the reachable cells.
     pub pred: CellValues<u8>,
-    /// In memory only: the index of the nearest reachable cell of every cell (the field's
-    /// escape sites), held when the reachable set is all of M_eff (then it is bev's
-    /// `nearest_eff`).
-    pub nearest_reachable: Memo<Vec<u32>>,
+    /// In memory only: the offset (rows, columns) from every cell to its nearest reachable cell
+    /// (the field's escape sites), held when the reachable set is all of M_eff (then it is
+    /// bev's `nearest_eff`).
+    pub nearest_reachable: Memo<Vec<[i16; 2]>>,
 }
 
 impl GeodesicRow {

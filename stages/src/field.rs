@@ -11,9 +11,9 @@
 //! cells, M_eff cells not connected to the agent): V = s_esc u with u the unit vector toward the
 //! nearest reachable cell, which is -grad D_obs where D_obs is differentiable and all of M_eff
 //! is reachable (the common case), and of the EDT of the slot's unreachable set otherwise. That
-//! EDT is bev's (the geodesic row's memo) when all of M_eff is reachable, the memo is held and
-//! the raster's squared distances stay below 2^24 (exact in f32), else the stage's own: the same
-//! kernel on the same cells, so the same field.
+//! EDT is bev's (the geodesic row's memo, the offsets to the nearest cells) when all of M_eff is
+//! reachable and the memo is held, else the stage's own: the same kernel on the same cells, so
+//! the same field.
 //!
 //! Invariants: V = 0 at the goal (D_m = 0), hence at the agent cell of a stop-snapped slot; |u| is
 //! 1 (up to eps) on every reachable cell but the goal and on every unreachable cell.
@@ -79,13 +79,10 @@ pub struct FieldScratch {
     /// The stencils of the reachable cells, in the set's order.
     stencils: Vec<Stencil>,
     reach: Vec<bool>,
-    nearest: Vec<u32>,
+    /// The offsets to the nearest reachable cells and the distances, of the stage's own EDT.
+    offsets: Vec<[i16; 2]>,
     dist: Vec<f32>,
-    /// The squared norms `site_offsets` also writes, which the EDT's distances make unneeded.
-    unused_sq_norms: Vec<f32>,
     edt: Edt,
-    /// Row and column of every cell index (for the nearest sites).
-    cell_row_col: Vec<[u16; 2]>,
     /// The field at the reachable cells of the slot being computed, in the set's order.
     reachable_v: Vec<f32>,
     /// What the cache is for: (rows, cols, res_m bits, escape speed bits).
@@ -142,49 +139,36 @@ struct Stencil {
 }
 
 impl FieldScratch {
-    /// Escape vectors and stencils for `reachable`, whose nearest cells `sites` are given when
-    /// known (the geodesic row's memo), else found by an EDT.
-    fn update_for(&mut self, reachable: &Arc<CellSet>, sites: Option<&Arc<Vec<u32>>>, g: &RasterGeometry, escape_speed: f32) {
+    /// Escape vectors and stencils for `reachable`, whose offsets to the nearest reachable
+    /// cells are given when known (the geodesic row's memo), else found by an EDT.
+    fn update_for(&mut self, reachable: &Arc<CellSet>, offsets: Option<&Arc<Vec<[i16; 2]>>>, g: &RasterGeometry, escape_speed: f32) {
         let n = g.cells();
-        if self.cell_row_col.len() != n || self.cell_row_col.last() != Some(&[(g.rows - 1) as u16, (g.cols - 1) as u16]) {
-            self.cell_row_col.clear();
-            self.cell_row_col.extend((0..g.rows).flat_map(|r| (0..g.cols).map(move |c| [r as u16, c as u16])));
-        }
         // The previous frame's rows hold the last escape field: a fresh one (reusing the old
         // buffer only if no row kept it, nor the last slot's cached field).
         self.last_slot = None;
         let mut escape = Arc::get_mut(&mut self.escape).map(std::mem::take).unwrap_or_default();
-        // Squared distances are exact in f32 below 2^24 (as in the EDT's narrow mode).
-        let max_d2 = (g.rows - 1).pow(2) + (g.cols - 1).pow(2);
-        match sites {
-            Some(sites) if sites.len() == n && max_d2 < 1 << 24 => {
-                site_offsets(sites, &self.cell_row_col, &mut escape, &mut self.dist);
-                // The correctly rounded square root of the exact squared norm is the EDT's
-                // distance.
-                for d in &mut self.dist {
-                    *d = 1.0 / d.sqrt();
-                }
-            }
+        let offsets = match offsets {
+            Some(offsets) if offsets.len() == n => &offsets[..],
             _ => {
                 self.reach.clear();
                 self.reach.resize(n, false);
                 for &c in reachable.cells() {
                     self.reach[c as usize] = true;
                 }
-                self.nearest.resize(n, u32::MAX);
+                self.offsets.resize(n, [0, 0]);
                 self.dist.resize(n, 0.0);
-                self.edt.run(&self.reach, g.rows, g.cols, &mut self.dist, Some(&mut self.nearest));
-                site_offsets(&self.nearest, &self.cell_row_col, &mut escape, &mut self.unused_sq_norms);
-                // The EDT's distance is the norm (the correctly rounded square root of the exact
-                // squared distance, also beyond 2^24); 0 at the sites, whose offsets are 0.
-                for d in &mut self.dist {
-                    *d = if *d > 0.0 { 1.0 / *d } else { 1.0 };
-                }
+                self.edt.run_offsets(&self.reach, g.rows, g.cols, &mut self.dist, &mut self.offsets);
+                &self.offsets[..]
             }
-        }
-        for (out, &inv_d) in escape.chunks_exact_mut(2).zip(&self.dist) {
-            out[0] = escape_speed * (out[0] * inv_d);
-            out[1] = escape_speed * (out[1] * inv_d);
+        };
+        // The EDT's distance: squared lengths are exact in f32 below 2^24 (as in its narrow
+        // mode), where the f32 square root is correctly rounded; beyond, the f64 one rounded.
+        let max_d2 = (g.rows - 1).pow(2) + (g.cols - 1).pow(2);
+        if max_d2 < 1 << 24 {
+            escape_vectors(offsets, escape_speed, |dx: f32, dy: f32| (dx * dx + dy * dy).sqrt(), &mut escape);
+        } else {
+            let norm = |dx: f32, dy: f32| (f64::from(dx) * f64::from(dx) + f64::from(dy) * f64::from(dy)).sqrt() as f32;
+            escape_vectors(offsets, escape_speed, norm, &mut escape);
         }
         let mut escape_f16 = vec![f16::ZERO; escape.len()];
         escape_f16.convert_from_f32_slice(&escape);
@@ -194,23 +178,18 @@ impl FieldScratch {
     }
 }
 
-/// The offset `site - cell` (rows, columns) of every cell to its nearest site into `escape`,
-/// and its squared norm into `sq_norms` (exact in f32 on grids whose squared distances are below
-/// 2^24); zero offsets and squared norm 1 for the sites themselves (the reachable cells) and for
-/// cells without one. Gathers, so the divisions come in loops of their own.
-fn site_offsets(sites: &[u32], cell_row_col: &[[u16; 2]], escape: &mut Vec<f32>, sq_norms: &mut Vec<f32>) {
+/// `escape_speed` times the unit vector of every cell's offset to its nearest site, into
+/// `escape` (interleaved); zero where the offset is zero (the sites, and every cell of a grid
+/// without one). `norm` is the EDT's distance of an offset (rows, columns).
+fn escape_vectors(offsets: &[[i16; 2]], escape_speed: f32, norm: impl Fn(f32, f32) -> f32, escape: &mut Vec<f32>) {
     escape.clear();
-    escape.resize(2 * sites.len(), 0.0);
-    sq_norms.clear();
-    sq_norms.resize(sites.len(), 1.0);
-    let cells = sites.iter().zip(cell_row_col).zip(sq_norms.iter_mut()).enumerate();
-    for ((i, ((&site, &[row, col]), d2)), out) in cells.zip(escape.chunks_exact_mut(2)) {
-        let Some(&[site_row, site_col]) = cell_row_col.get(site as usize) else { continue };
-        if site as usize != i {
-            let (dx, dy) = (f32::from(site_row) - f32::from(row), f32::from(site_col) - f32::from(col));
-            (out[0], out[1]) = (dx, dy);
-            *d2 = dx * dx + dy * dy;
-        }
+    escape.resize(2 * offsets.len(), 0.0);
+    for (out, &[dr, dc]) in escape.chunks_exact_mut(2).zip(offsets) {
+        let (dx, dy) = (f32::from(dr), f32::from(dc));
+        let d = norm(dx, dy);
+        let inv_d = 1.0 / if d > 0.0 { d } else { 1.0 };
+        out[0] = escape_speed * (dx * inv_d);
+        out[1] = escape_speed * (dy * inv_d);
     }
 }
 

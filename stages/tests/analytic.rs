@@ -40,8 +40,8 @@ fn bev_from_eff(g: &RasterGeometry, eff: &[bool]) -> BevRow {
 
 /// [`bev_from_eff`] with the memo the bev stage keeps: D_obs's sites.
 fn bev_with_sites(g: &RasterGeometry, eff: &[bool]) -> BevRow {
-    let (mut dist, mut nearest) = (vec![0f32; g.cells()], vec![0u32; g.cells()]);
-    Edt::new().run(eff, g.rows, g.cols, &mut dist, Some(&mut nearest));
+    let (mut dist, mut nearest) = (vec![0f32; g.cells()], vec![[0i16; 2]; g.cells()]);
+    Edt::new().run_offsets(eff, g.rows, g.cols, &mut dist, &mut nearest);
     BevRow { nearest_eff: Memo::new(std::sync::Arc::new(nearest)), ..bev_from_eff(g, eff) }
 }
 
