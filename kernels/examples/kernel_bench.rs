@@ -117,7 +117,7 @@ fn make_frame(rows: usize, cols: usize, res_m: f32, seed: u64, edt: &mut Edt, di
     let not_eff: Vec<bool> = eff.iter().map(|e| !e).collect();
     // The geodesic stage's cost map from the bev stage's D_free.
     let mut d_free = vec![0.0f32; cells];
-    edt.run(&not_eff, rows, cols, &mut d_free, None);
+    edt.run(&not_eff, rows, cols, &mut d_free);
     let (rho, lambda) = (0.5f32, 10.0f32);
     let cost: Vec<f32> = d_free.iter().map(|&d| 1.0 + lambda * (rho - d * res_m).max(0.0)).collect();
     let free: Vec<usize> = (0..cells).filter(|&i| eff[i]).collect();
@@ -149,7 +149,7 @@ fn make_size(rows: usize, cols: usize, res_m: f32) -> Size {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Kernel {
-    /// EDT to the non-free cells (D_free; ~75 % sites), without / with the nearest-site map.
+    /// EDT to the non-free cells (D_free; ~75 % sites), without / with the nearest-site offsets.
     EdtFree,
     EdtFreeNearest,
     /// EDT to the free cells (D_obs; ~25 % sites).
@@ -183,7 +183,7 @@ struct Scratch {
     edt: Edt,
     dijkstra: GridDijkstra,
     dist: Vec<f32>,
-    nearest: Vec<u32>,
+    nearest: Vec<[i16; 2]>,
     pred: Vec<u8>,
     path_m: Vec<f32>,
     settled: Vec<u32>,
@@ -196,7 +196,7 @@ impl Scratch {
             edt: Edt::new(),
             dijkstra: GridDijkstra::new(),
             dist: vec![0.0; cells],
-            nearest: vec![0; cells],
+            nearest: vec![[0, 0]; cells],
             pred: vec![0; cells],
             path_m: vec![0.0; cells],
             settled: Vec::new(),
@@ -222,8 +222,11 @@ fn batch(kernel: Kernel, size: &Size, s: &mut Scratch) -> Work {
         match kernel {
             Kernel::EdtFree | Kernel::EdtFreeNearest | Kernel::EdtObs | Kernel::EdtObsNearest => {
                 let sites = if matches!(kernel, Kernel::EdtFree | Kernel::EdtFreeNearest) { &f.not_eff } else { &f.eff };
-                let nearest = matches!(kernel, Kernel::EdtFreeNearest | Kernel::EdtObsNearest).then_some(&mut s.nearest[..]);
-                s.edt.run(sites, rows, cols, &mut s.dist, nearest);
+                if matches!(kernel, Kernel::EdtFreeNearest | Kernel::EdtObsNearest) {
+                    s.edt.run_offsets(sites, rows, cols, &mut s.dist, &mut s.nearest);
+                } else {
+                    s.edt.run(sites, rows, cols, &mut s.dist);
+                }
                 work.calls += 1;
             }
             Kernel::DijkstraRun => {

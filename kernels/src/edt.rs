@@ -2,15 +2,14 @@
 //!
 //! Input: a row-major `rows x cols` mask `is_site`. Outputs: `dist[i]`, the Euclidean distance in
 //! cells from cell `i` to the nearest site (0 at sites, `f32::INFINITY` when the grid has no site),
-//! and optionally one nearest site of every cell: its index `nearest[i]` (`u32::MAX` when there is
-//! none; [`Edt::run`]) or its offset `(site row - row, site column - column)` (`[0, 0]` when there
-//! is none; [`Edt::run_offsets`]). Cells outside the grid are never sites.
+//! and with [`Edt::run_offsets`] one nearest site of every cell, as its offset `(site row - row,
+//! site column - column)` (`[0, 0]` when there is none). Cells outside the grid are never sites.
 //!
 //! Invariants:
 //! - Squared distances are computed in exact integer arithmetic, and `dist[i]` is bit-identical to
 //!   `((dr * dr + dc * dc) as f64).sqrt() as f32` of the minimal integer squared distance.
 //! - Tie-breaking (documented rule, followed exactly): among all sites at the minimal distance,
-//!   `nearest` picks the one with the smallest column, and among those the smallest row. In other
+//!   the nearest site is the one with the smallest column, and among those the smallest row. In other
 //!   words the chosen site minimises the key `(squared distance, site column, site row)`.
 //!
 //! Algorithm (Meijster-style, two separable passes):
@@ -171,15 +170,15 @@ struct Parabola {
     start: i64,
 }
 
-/// The nearest-site output of a run: none ([`NoSite`]), a site index (`u32`) or a site offset
-/// (`[i16; 2]`), written per cell from the cell's and the site's row and column.
+/// The nearest-site output of a run: none ([`NoSite`]) or a site offset (`[i16; 2]`), written
+/// per cell from the cell's and the site's row and column.
 trait Site: Copy + Default {
     /// Whether the run writes this output at all.
     const WRITTEN: bool;
     /// The value of a grid without sites.
     const NONE: Self;
-    /// The value at cell `(row, col)` of a `cols`-wide grid whose nearest site is `(site_row, site_col)`.
-    fn of(row: i64, col: i64, site_row: i64, site_col: i64, cols: i64) -> Self;
+    /// The value at cell `(row, col)` whose nearest site is `(site_row, site_col)`.
+    fn of(row: i64, col: i64, site_row: i64, site_col: i64) -> Self;
     /// The writer's scratch row of this type (see `RowPass::row_dist`).
     fn scratch(rows: &mut SiteRows) -> &mut Vec<Self>;
 }
@@ -188,7 +187,6 @@ trait Site: Copy + Default {
 #[derive(Debug, Default, Clone)]
 struct SiteRows {
     none: Vec<NoSite>,
-    index: Vec<u32>,
     offset: Vec<[i16; 2]>,
 }
 
@@ -200,7 +198,7 @@ impl Site for NoSite {
     const WRITTEN: bool = false;
     const NONE: Self = NoSite;
     #[inline(always)]
-    fn of(_: i64, _: i64, _: i64, _: i64, _: i64) -> Self {
+    fn of(_: i64, _: i64, _: i64, _: i64) -> Self {
         NoSite
     }
     fn scratch(rows: &mut SiteRows) -> &mut Vec<Self> {
@@ -208,23 +206,11 @@ impl Site for NoSite {
     }
 }
 
-impl Site for u32 {
-    const WRITTEN: bool = true;
-    const NONE: Self = u32::MAX;
-    #[inline(always)]
-    fn of(_: i64, _: i64, site_row: i64, site_col: i64, cols: i64) -> Self {
-        site_row.wrapping_mul(cols).wrapping_add(site_col) as u32
-    }
-    fn scratch(rows: &mut SiteRows) -> &mut Vec<Self> {
-        &mut rows.index
-    }
-}
-
 impl Site for [i16; 2] {
     const WRITTEN: bool = true;
     const NONE: Self = [0, 0];
     #[inline(always)]
-    fn of(row: i64, col: i64, site_row: i64, site_col: i64, _: i64) -> Self {
+    fn of(row: i64, col: i64, site_row: i64, site_col: i64) -> Self {
         [site_row.wrapping_sub(row) as i16, site_col.wrapping_sub(col) as i16]
     }
     fn scratch(rows: &mut SiteRows) -> &mut Vec<Self> {
@@ -423,8 +409,9 @@ struct RowPass {
 /// drifts by 10 % over minutes, so compare figures from one session); `examples/kernel_bench.rs`
 /// (minimum over rounds that each cycle through 8 sector masks of the product's shape, a few
 /// rectangular holes, ~25 % passable) and callgrind instructions per call. D_free (sites = the
-/// ~75 % cells outside the free space) / D_free with `nearest` / D_obs (sites = the ~25 % free
-/// cells) / D_obs with `nearest`:
+/// ~75 % cells outside the free space) / D_free with the nearest sites / D_obs (sites = the ~25 %
+/// free cells) / D_obs with the nearest sites (written as indices then; as offsets, in a later
+/// session: 11.1 / 13.0 / 14.8 / 17.5 us at 51x101, 44 / 49 / 61 / 70 us at 101x201):
 /// - 51x101: 12.0 / 14.3 / 16.3 / 18.6 us, 202k / 226k / 264k / 289k instructions (the previous
 ///   Felzenszwalb-style kernel, same session: 26.6 / 29.7 / 29.7 / 33.4 us, 464k / 536k / 522k /
 ///   595k);
@@ -456,19 +443,14 @@ impl Edt {
     /// Distance transform of `is_site` (see the module doc for the exact contract and tie rule).
     ///
     /// # Panics
-    /// If a slice length differs from `rows * cols`, if a side is `2^29` cells or more, or if
-    /// `rows * cols > u32::MAX` (site indices must fit `u32` with `u32::MAX` kept for "none").
-    pub fn run(&mut self, is_site: &[bool], rows: usize, cols: usize, dist: &mut [f32], nearest: Option<&mut [u32]>) {
-        assert!(rows.saturating_mul(cols) <= u32::MAX as usize, "grid has more than u32::MAX cells");
-        match nearest {
-            Some(nearest) => self.run_with(is_site, rows, cols, dist, nearest),
-            None => self.run_with::<NoSite>(is_site, rows, cols, dist, &mut []),
-        }
+    /// If a slice length differs from `rows * cols`, or if a side is `2^29` cells or more.
+    pub fn run(&mut self, is_site: &[bool], rows: usize, cols: usize, dist: &mut [f32]) {
+        self.run_with::<NoSite>(is_site, rows, cols, dist, &mut []);
     }
 
     /// [`Edt::run`] with the offset `(site row - row, site column - column)` of every cell's
-    /// nearest site (the site of [`Edt::run`]'s `nearest`) into `offsets`; `[0, 0]` at the sites,
-    /// and everywhere when the grid has no site.
+    /// nearest site (by the module's tie rule) into `offsets`; `[0, 0]` at the sites, and
+    /// everywhere when the grid has no site.
     ///
     /// # Panics
     /// As [`Edt::run`], and if a side is more than `2^15` cells (offsets must fit `i16`).
@@ -749,8 +731,7 @@ impl RowPass {
     /// per run of interior bits (a run crossing a word boundary takes two).
     #[inline(always)]
     fn fill_interiors<S: Site>(&self, r: usize, dist_row: &mut [f32], nearest_row: &mut [S]) {
-        let cols = dist_row.len();
-        let (row, cols_i) = (r as i64, cols as i64);
+        let row = r as i64;
         for (w, &word) in self.interiors.iter().enumerate() {
             let mut bits = word;
             while bits != 0 {
@@ -762,7 +743,7 @@ impl RowPass {
                 dist_row[run.clone()].fill(0.0);
                 if S::WRITTEN {
                     for (c, n) in (run.start as i64..).zip(&mut nearest_row[run]) {
-                        *n = S::of(row, c, row, c, cols_i);
+                        *n = S::of(row, c, row, c);
                     }
                 }
             }
@@ -785,14 +766,13 @@ fn write_row<D: Dist, S: Site, const WIDE: bool>(
     row_nearest: &mut [S],
 ) {
     let Some(sr_mask) = site_row.len().checked_sub(1) else { return };
-    let cols = envelope.last().map_or(0, |p| p.start);
     let row = r as i64;
     for pair in envelope.windows(2) {
         let (p, next) = (pair[0], pair[1]);
         let (start, end) = (p.start as usize, next.start as usize);
         let h = p.f.wrapping_sub(p.col.wrapping_mul(p.col));
         let s_row = if S::WRITTEN { site_row[p.col as usize & sr_mask].get() } else { 0 };
-        let site_at = |x: usize| S::of(row, x as i64, s_row, p.col, cols);
+        let site_at = |x: usize| S::of(row, x as i64, s_row, p.col);
         if WIDE {
             for x in start..end {
                 let dx = (x as i64).wrapping_sub(p.col);
@@ -865,26 +845,17 @@ mod tests {
     fn check_against_brute_force(edt: &mut Edt, is_site: &[bool], rows: usize, cols: usize) {
         let (want_dist, want_nearest) = brute_force(is_site, rows, cols);
         let mut dist = vec![-1.0f32; rows * cols];
-        let mut nearest = vec![7u32; rows * cols];
-        edt.run(is_site, rows, cols, &mut dist, Some(&mut nearest));
+        edt.run(is_site, rows, cols, &mut dist);
         for i in 0..rows * cols {
             assert_eq!(dist[i].to_bits(), want_dist[i].to_bits(), "dist at {i} of {rows}x{cols}");
-            assert_eq!(nearest[i], want_nearest[i], "nearest at {i} of {rows}x{cols}");
-            if want_nearest[i] != u32::MAX {
-                assert!(is_site[nearest[i] as usize]);
-            }
         }
-        // Without `nearest` the distances are the same.
-        let mut dist2 = vec![-1.0f32; rows * cols];
-        edt.run(is_site, rows, cols, &mut dist2, None);
-        assert!(dist.iter().zip(&dist2).all(|(a, b)| a.to_bits() == b.to_bits()));
         if rows.max(cols) <= 1 << 15 {
             check_offsets(edt, is_site, rows, cols, &want_dist, &want_nearest);
         }
     }
 
-    /// `run_offsets` gives the same distances and the offsets of the same nearest sites (`[0, 0]`
-    /// when there is none).
+    /// `run_offsets` gives the same distances and the offsets of the brute force's nearest sites
+    /// (`[0, 0]` when there is none).
     fn check_offsets(edt: &mut Edt, is_site: &[bool], rows: usize, cols: usize, want_dist: &[f32], want_nearest: &[u32]) {
         let mut dist = vec![-1.0f32; rows * cols];
         let mut offsets = vec![[7i16, -7]; rows * cols];
@@ -971,12 +942,12 @@ mod tests {
     fn no_site_gives_infinity_and_none() {
         let mut edt = Edt::new();
         let mut dist = vec![0.0; 12];
-        let mut nearest = vec![0; 12];
-        edt.run(&[false; 12], 3, 4, &mut dist, Some(&mut nearest));
+        edt.run(&[false; 12], 3, 4, &mut dist);
         assert!(dist.iter().all(|d| *d == f32::INFINITY));
-        assert!(nearest.iter().all(|n| *n == u32::MAX));
         let mut offsets = vec![[1, 1]; 12];
+        dist.fill(0.0);
         edt.run_offsets(&[false; 12], 3, 4, &mut dist, &mut offsets);
+        assert!(dist.iter().all(|d| *d == f32::INFINITY));
         assert!(offsets.iter().all(|o| *o == [0, 0]));
     }
 
@@ -989,21 +960,14 @@ mod tests {
         let mut edt = Edt::new();
         for density in [0.0005, 0.01, 0.2] {
             let mask = random_mask(&mut rng, rows * cols, density);
-            let mut dist = vec![0.0; rows * cols];
-            let mut nearest = vec![0; rows * cols];
-            edt.run(&mask, rows, cols, &mut dist, Some(&mut nearest));
-            let mut offsets = vec![[0i16; 2]; rows * cols];
-            edt.run_offsets(&mask, rows, cols, &mut vec![0.0; rows * cols], &mut offsets);
+            let (mut dist, mut offsets) = (vec![0.0; rows * cols], vec![[0i16; 2]; rows * cols]);
+            edt.run_offsets(&mask, rows, cols, &mut dist, &mut offsets);
             let sites: Vec<(i64, i64)> = (0..rows * cols).filter(|&i| mask[i]).map(|i| ((i / cols) as i64, (i % cols) as i64)).collect();
             for i in (0..rows * cols).step_by(97) {
                 let (r, c) = ((i / cols) as i64, (i % cols) as i64);
                 let best = sites.iter().map(|&(sr, sc)| ((r - sr).pow(2) + (c - sc).pow(2), sc, sr)).min();
-                let (want_d, want_n) = match best {
-                    Some((d2, sc, sr)) => ((d2 as f64).sqrt() as f32, (sr as usize * cols + sc as usize) as u32),
-                    None => (f32::INFINITY, u32::MAX),
-                };
+                let want_d = best.map_or(f32::INFINITY, |(d2, _, _)| (d2 as f64).sqrt() as f32);
                 assert_eq!(dist[i].to_bits(), want_d.to_bits());
-                assert_eq!(nearest[i], want_n);
                 let want_offset = best.map_or([0, 0], |(_, sc, sr)| [(sr - r) as i16, (sc - c) as i16]);
                 assert_eq!(offsets[i], want_offset);
             }

@@ -20,8 +20,8 @@ fn bev_from_eff(g: &RasterGeometry, eff: &[bool]) -> BevRow {
     let mut edt = Edt::new();
     let not_eff: Vec<bool> = eff.iter().map(|e| !e).collect();
     let (mut d_free, mut d_obs) = (vec![0f32; n], vec![0f32; n]);
-    edt.run(&not_eff, g.rows, g.cols, &mut d_free, None);
-    edt.run(eff, g.rows, g.cols, &mut d_obs, None);
+    edt.run(&not_eff, g.rows, g.cols, &mut d_free);
+    edt.run(eff, g.rows, g.cols, &mut d_obs);
     let res = g.res_m as f32;
     BevRow {
         episode_id: "e".into(),
