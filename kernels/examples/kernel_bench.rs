@@ -117,7 +117,7 @@ fn make_frame(rows: usize, cols: usize, res_m: f32, seed: u64, edt: &mut Edt, di
     let not_eff: Vec<bool> = eff.iter().map(|e| !e).collect();
     // The geodesic stage's cost map from the bev stage's D_free.
     let mut d_free = vec![0.0f32; cells];
-    edt.run(&not_eff, rows, cols, &mut d_free);
+    edt.run(&not_eff, rows, cols, 1.0, &mut d_free);
     let (rho, lambda) = (0.5f32, 10.0f32);
     let cost: Vec<f32> = d_free.iter().map(|&d| 1.0 + lambda * (rho - d * res_m).max(0.0)).collect();
     let free: Vec<usize> = (0..cells).filter(|&i| eff[i]).collect();
@@ -223,9 +223,9 @@ fn batch(kernel: Kernel, size: &Size, s: &mut Scratch) -> Work {
             Kernel::EdtFree | Kernel::EdtFreeNearest | Kernel::EdtObs | Kernel::EdtObsNearest => {
                 let sites = if matches!(kernel, Kernel::EdtFree | Kernel::EdtFreeNearest) { &f.not_eff } else { &f.eff };
                 if matches!(kernel, Kernel::EdtFreeNearest | Kernel::EdtObsNearest) {
-                    s.edt.run_offsets(sites, rows, cols, &mut s.dist, &mut s.nearest);
+                    s.edt.run_offsets(sites, rows, cols, 1.0, &mut s.dist, &mut s.nearest);
                 } else {
-                    s.edt.run(sites, rows, cols, &mut s.dist);
+                    s.edt.run(sites, rows, cols, 1.0, &mut s.dist);
                 }
                 work.calls += 1;
             }

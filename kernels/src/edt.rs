@@ -1,13 +1,14 @@
 //! Exact Euclidean distance transform with a nearest-site map.
 //!
-//! Input: a row-major `rows x cols` mask `is_site`. Outputs: `dist[i]`, the Euclidean distance in
-//! cells from cell `i` to the nearest site (0 at sites, `f32::INFINITY` when the grid has no site),
-//! and with [`Edt::run_offsets`] one nearest site of every cell, as its offset `(site row - row,
-//! site column - column)` (`[0, 0]` when there is none). Cells outside the grid are never sites.
+//! Input: a row-major `rows x cols` mask `is_site` and a distance unit. Outputs: `dist[i]`, the
+//! Euclidean distance in cells from cell `i` to the nearest site, times the unit (0 at sites,
+//! `f32::INFINITY` when the grid has no site), and with [`Edt::run_offsets`] one nearest site of
+//! every cell, as its offset `(site row - row, site column - column)` (`[0, 0]` when there is
+//! none). Cells outside the grid are never sites.
 //!
 //! Invariants:
 //! - Squared distances are computed in exact integer arithmetic, and `dist[i]` is bit-identical to
-//!   `((dr * dr + dc * dc) as f64).sqrt() as f32` of the minimal integer squared distance.
+//!   `((dr * dr + dc * dc) as f64).sqrt() as f32 * unit` of the minimal integer squared distance.
 //! - Tie-breaking (documented rule, followed exactly): among all sites at the minimal distance,
 //!   the nearest site is the one with the smallest column, and among those the smallest row. In other
 //!   words the chosen site minimises the key `(squared distance, site column, site row)`.
@@ -440,12 +441,15 @@ impl Edt {
         Self::default()
     }
 
-    /// Distance transform of `is_site` (see the module doc for the exact contract and tie rule).
+    /// Distance transform of `is_site` (see the module doc for the exact contract and tie rule),
+    /// in units of `unit` cells: `dist[i]` is the distance in cells times `unit` in f32 (one
+    /// rounding; `unit = 1` gives cells, the cell size gives metres without a pass of its own).
     ///
     /// # Panics
-    /// If a slice length differs from `rows * cols`, or if a side is `2^29` cells or more.
-    pub fn run(&mut self, is_site: &[bool], rows: usize, cols: usize, dist: &mut [f32]) {
-        self.run_with::<NoSite>(is_site, rows, cols, dist, &mut []);
+    /// If a slice length differs from `rows * cols`, if a side is `2^29` cells or more, or if
+    /// `unit` is not positive and finite.
+    pub fn run(&mut self, is_site: &[bool], rows: usize, cols: usize, unit: f32, dist: &mut [f32]) {
+        self.run_with::<NoSite>(is_site, rows, cols, unit, dist, &mut []);
     }
 
     /// [`Edt::run`] with the offset `(site row - row, site column - column)` of every cell's
@@ -454,17 +458,18 @@ impl Edt {
     ///
     /// # Panics
     /// As [`Edt::run`], and if a side is more than `2^15` cells (offsets must fit `i16`).
-    pub fn run_offsets(&mut self, is_site: &[bool], rows: usize, cols: usize, dist: &mut [f32], offsets: &mut [[i16; 2]]) {
+    pub fn run_offsets(&mut self, is_site: &[bool], rows: usize, cols: usize, unit: f32, dist: &mut [f32], offsets: &mut [[i16; 2]]) {
         const MAX_OFFSET_SIDE: usize = i16::MAX as usize + 1;
         assert!(rows <= MAX_OFFSET_SIDE && cols <= MAX_OFFSET_SIDE, "grid side too large for i16 offsets");
-        self.run_with(is_site, rows, cols, dist, offsets);
+        self.run_with(is_site, rows, cols, unit, dist, offsets);
     }
 
     /// The checks and the dispatch by lane type and mode, for one site output (`nearest` is
     /// empty for [`NoSite`]).
-    fn run_with<S: Site>(&mut self, is_site: &[bool], rows: usize, cols: usize, dist: &mut [f32], nearest: &mut [S]) {
+    fn run_with<S: Site>(&mut self, is_site: &[bool], rows: usize, cols: usize, unit: f32, dist: &mut [f32], nearest: &mut [S]) {
         let cells = rows.saturating_mul(cols);
         assert!(rows < MAX_SIDE_CELLS && cols < MAX_SIDE_CELLS, "grid side too large");
+        assert!(unit > 0.0 && unit.is_finite(), "distance unit {unit} is not positive and finite");
         assert_eq!(is_site.len(), cells, "is_site length");
         assert_eq!(dist.len(), cells, "dist length");
         if S::WRITTEN {
@@ -480,10 +485,10 @@ impl Edt {
         let wide = max_d2 >= F32_EXACT_INT_LIMIT || self.force_wide();
         let p = &mut self.rows;
         match (rows <= usize::from(u8::MAX), rows <= i16::MAX as usize, wide) {
-            (true, _, false) => run_passes::<u8, S, false>(&mut self.bytes, p, is_site, rows, cols, dist, nearest),
-            (false, _, false) => run_passes::<i16, S, false>(&mut self.shorts, p, is_site, rows, cols, dist, nearest),
-            (_, true, true) => run_passes::<i16, S, true>(&mut self.shorts, p, is_site, rows, cols, dist, nearest),
-            (_, false, true) => run_passes::<i32, S, true>(&mut self.ints, p, is_site, rows, cols, dist, nearest),
+            (true, _, false) => run_passes::<u8, S, false>(&mut self.bytes, p, is_site, rows, cols, unit, dist, nearest),
+            (false, _, false) => run_passes::<i16, S, false>(&mut self.shorts, p, is_site, rows, cols, unit, dist, nearest),
+            (_, true, true) => run_passes::<i16, S, true>(&mut self.shorts, p, is_site, rows, cols, unit, dist, nearest),
+            (_, false, true) => run_passes::<i32, S, true>(&mut self.ints, p, is_site, rows, cols, unit, dist, nearest),
         }
     }
 
@@ -498,12 +503,14 @@ impl Edt {
 
 /// Both passes for one lane type and site output; `WIDE`: integer divisions and scalar f64
 /// square roots.
+#[allow(clippy::too_many_arguments)]
 fn run_passes<D: Dist, S: Site, const WIDE: bool>(
     v: &mut VerticalPass<D>,
     p: &mut RowPass,
     is_site: &[bool],
     rows: usize,
     cols: usize,
+    unit: f32,
     dist: &mut [f32],
     nearest: &mut [S],
 ) {
@@ -587,7 +594,7 @@ fn run_passes<D: Dist, S: Site, const WIDE: bool>(
         // Where the writer's blocks may go: on into the next rows, or the scratch row at the end.
         let direct = WIDE || span.end + BLOCK <= cells;
         let out_end = if WIDE { span.end } else { span.end + BLOCK };
-        emit_row::<D, S, WIDE>(p, len, &v.site_row, span, direct, out_end, dist, nearest);
+        emit_row::<D, S, WIDE>(p, len, &v.site_row, span, direct, out_end, unit, dist, nearest);
     }
 }
 
@@ -603,6 +610,7 @@ fn emit_row<D: Dist, S: Site, const WIDE: bool>(
     span: std::ops::Range<usize>,
     direct: bool,
     out_end: usize,
+    unit: f32,
     dist: &mut [f32],
     nearest: &mut [S],
 ) {
@@ -610,11 +618,11 @@ fn emit_row<D: Dist, S: Site, const WIDE: bool>(
     let envelope = &p.envelope[..=len];
     if direct {
         let n_out = if S::WRITTEN { &mut nearest[span.start..out_end] } else { &mut [] };
-        write_row::<D, S, WIDE>(envelope, site_row, r, &mut dist[span.start..out_end], n_out);
+        write_row::<D, S, WIDE>(envelope, site_row, r, unit, &mut dist[span.start..out_end], n_out);
     } else {
         let row_sites = S::scratch(&mut p.row_sites);
         let n_out = if S::WRITTEN { &mut row_sites[..] } else { &mut [] };
-        write_row::<D, S, WIDE>(envelope, site_row, r, &mut p.row_dist, n_out);
+        write_row::<D, S, WIDE>(envelope, site_row, r, unit, &mut p.row_dist, n_out);
         dist[span.clone()].copy_from_slice(&p.row_dist[..cols]);
         if S::WRITTEN {
             nearest[span.clone()].copy_from_slice(&row_sites[..cols]);
@@ -751,7 +759,8 @@ impl RowPass {
     }
 }
 
-/// Every parabola of `envelope` (plus its end sentinel) writes its distances (and site) over the
+/// Every parabola of `envelope` (plus its end sentinel) writes its distances (times `unit`) and
+/// sites over the
 /// columns it owns, into `row_dist` / `row_nearest` (narrow mode: `cols + BLOCK` long). Narrow
 /// mode: whole blocks of `BLOCK` columns from its start in f32 vector arithmetic (exact:
 /// integers below 2^24) with the square root, the excess being overwritten by the next parabola
@@ -762,6 +771,7 @@ fn write_row<D: Dist, S: Site, const WIDE: bool>(
     envelope: &[Parabola],
     site_row: &[D],
     r: usize,
+    unit: f32,
     row_dist: &mut [f32],
     row_nearest: &mut [S],
 ) {
@@ -777,7 +787,7 @@ fn write_row<D: Dist, S: Site, const WIDE: bool>(
             for x in start..end {
                 let dx = (x as i64).wrapping_sub(p.col);
                 let d2 = h.wrapping_add(dx.wrapping_mul(dx));
-                row_dist[x] = (d2 as f64).sqrt() as f32;
+                row_dist[x] = (d2 as f64).sqrt() as f32 * unit;
                 if S::WRITTEN {
                     row_nearest[x] = site_at(x);
                 }
@@ -790,7 +800,7 @@ fn write_row<D: Dist, S: Site, const WIDE: bool>(
         loop {
             for (d, lane) in row_dist[x..x + BLOCK].iter_mut().zip(LANES) {
                 let dx = dx0 + lane;
-                *d = (h + dx * dx).sqrt();
+                *d = (h + dx * dx).sqrt() * unit;
             }
             if S::WRITTEN {
                 for (k, n) in row_nearest[x..x + BLOCK].iter_mut().enumerate() {
@@ -845,9 +855,15 @@ mod tests {
     fn check_against_brute_force(edt: &mut Edt, is_site: &[bool], rows: usize, cols: usize) {
         let (want_dist, want_nearest) = brute_force(is_site, rows, cols);
         let mut dist = vec![-1.0f32; rows * cols];
-        edt.run(is_site, rows, cols, &mut dist);
+        edt.run(is_site, rows, cols, 1.0, &mut dist);
         for i in 0..rows * cols {
             assert_eq!(dist[i].to_bits(), want_dist[i].to_bits(), "dist at {i} of {rows}x{cols}");
+        }
+        // In other units: the distance in cells times the unit, rounded once.
+        let unit = 0.05f32;
+        edt.run(is_site, rows, cols, unit, &mut dist);
+        for i in 0..rows * cols {
+            assert_eq!(dist[i].to_bits(), (want_dist[i] * unit).to_bits(), "dist in units of {unit} at {i} of {rows}x{cols}");
         }
         if rows.max(cols) <= 1 << 15 {
             check_offsets(edt, is_site, rows, cols, &want_dist, &want_nearest);
@@ -859,7 +875,7 @@ mod tests {
     fn check_offsets(edt: &mut Edt, is_site: &[bool], rows: usize, cols: usize, want_dist: &[f32], want_nearest: &[u32]) {
         let mut dist = vec![-1.0f32; rows * cols];
         let mut offsets = vec![[7i16, -7]; rows * cols];
-        edt.run_offsets(is_site, rows, cols, &mut dist, &mut offsets);
+        edt.run_offsets(is_site, rows, cols, 1.0, &mut dist, &mut offsets);
         for i in 0..rows * cols {
             assert_eq!(dist[i].to_bits(), want_dist[i].to_bits(), "offsets run: dist at {i} of {rows}x{cols}");
             let want = match want_nearest[i] {
@@ -942,11 +958,11 @@ mod tests {
     fn no_site_gives_infinity_and_none() {
         let mut edt = Edt::new();
         let mut dist = vec![0.0; 12];
-        edt.run(&[false; 12], 3, 4, &mut dist);
+        edt.run(&[false; 12], 3, 4, 1.0, &mut dist);
         assert!(dist.iter().all(|d| *d == f32::INFINITY));
         let mut offsets = vec![[1, 1]; 12];
         dist.fill(0.0);
-        edt.run_offsets(&[false; 12], 3, 4, &mut dist, &mut offsets);
+        edt.run_offsets(&[false; 12], 3, 4, 1.0, &mut dist, &mut offsets);
         assert!(dist.iter().all(|d| *d == f32::INFINITY));
         assert!(offsets.iter().all(|o| *o == [0, 0]));
     }
@@ -961,7 +977,7 @@ mod tests {
         for density in [0.0005, 0.01, 0.2] {
             let mask = random_mask(&mut rng, rows * cols, density);
             let (mut dist, mut offsets) = (vec![0.0; rows * cols], vec![[0i16; 2]; rows * cols]);
-            edt.run_offsets(&mask, rows, cols, &mut dist, &mut offsets);
+            edt.run_offsets(&mask, rows, cols, 1.0, &mut dist, &mut offsets);
             let sites: Vec<(i64, i64)> = (0..rows * cols).filter(|&i| mask[i]).map(|i| ((i / cols) as i64, (i % cols) as i64)).collect();
             for i in (0..rows * cols).step_by(97) {
                 let (r, c) = ((i / cols) as i64, (i % cols) as i64);

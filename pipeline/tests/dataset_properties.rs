@@ -174,7 +174,7 @@ fn field_directions_are_unit_and_escapes_approach_free_space(b: &Built) {
     for (geo, f) in b.geo.iter().zip(&b.fields).step_by(5) {
         let (d_w, d_m) = (geo.d_w.to_dense(), geo.d_m.to_dense());
         let reach: Vec<bool> = d_w.iter().map(|d| d.is_finite()).collect();
-        edt.run(&reach, g.rows, g.cols, &mut dist);
+        edt.run(&reach, g.rows, g.cols, 1.0, &mut dist);
         for i in 0..n {
             let (vx, vy) = (f.field.get(2 * i), f.field.get(2 * i + 1));
             let mag = (vx * vx + vy * vy).sqrt();

@@ -152,10 +152,8 @@ pub fn bev_frame(frame: &FrameRow, depth_mm: &[u16], nav: &NavIndex, ctx: &BevCo
     // D_obs's sites are the field's escape sites when all of M_eff is reachable (nearly every
     // frame): kept for it, at a fraction of the cost of its own EDT.
     let mut nearest_eff = vec![[0i16; 2]; n];
-    s.edt.run(&s.not_eff, g.rows, g.cols, &mut d_free);
-    s.edt.run_offsets(&s.eff, g.rows, g.cols, &mut d_obs, &mut nearest_eff);
-    d_free.iter_mut().for_each(|d| *d *= res);
-    d_obs.iter_mut().for_each(|d| *d *= res);
+    s.edt.run(&s.not_eff, g.rows, g.cols, res, &mut d_free);
+    s.edt.run_offsets(&s.eff, g.rows, g.cols, res, &mut d_obs, &mut nearest_eff);
     let mask: Vec<u8> = s
         .free
         .iter()

@@ -157,7 +157,7 @@ impl FieldScratch {
                 }
                 self.offsets.resize(n, [0, 0]);
                 self.dist.resize(n, 0.0);
-                self.edt.run_offsets(&self.reach, g.rows, g.cols, &mut self.dist, &mut self.offsets);
+                self.edt.run_offsets(&self.reach, g.rows, g.cols, 1.0, &mut self.dist, &mut self.offsets);
                 &self.offsets[..]
             }
         };

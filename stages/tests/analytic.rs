@@ -20,9 +20,9 @@ fn bev_from_eff(g: &RasterGeometry, eff: &[bool]) -> BevRow {
     let mut edt = Edt::new();
     let not_eff: Vec<bool> = eff.iter().map(|e| !e).collect();
     let (mut d_free, mut d_obs) = (vec![0f32; n], vec![0f32; n]);
-    edt.run(&not_eff, g.rows, g.cols, &mut d_free);
-    edt.run(eff, g.rows, g.cols, &mut d_obs);
     let res = g.res_m as f32;
+    edt.run(&not_eff, g.rows, g.cols, res, &mut d_free);
+    edt.run(eff, g.rows, g.cols, res, &mut d_obs);
     BevRow {
         episode_id: "e".into(),
         frame_idx: 0,
@@ -32,8 +32,8 @@ fn bev_from_eff(g: &RasterGeometry, eff: &[bool]) -> BevRow {
         n_vis: n as u32,
         n_eff: eff.iter().filter(|&&e| e).count() as u32,
         mask: eff.iter().map(|&e| mask_bits::FREE | mask_bits::VIS | if e { mask_bits::EFF } else { 0 }).collect(),
-        d_free: d_free.into_iter().map(|d| d * res).collect(),
-        d_obs: d_obs.into_iter().map(|d| d * res).collect(),
+        d_free,
+        d_obs,
         nearest_eff: Memo::none(),
     }
 }
@@ -41,7 +41,7 @@ fn bev_from_eff(g: &RasterGeometry, eff: &[bool]) -> BevRow {
 /// [`bev_from_eff`] with the memo the bev stage keeps: D_obs's sites.
 fn bev_with_sites(g: &RasterGeometry, eff: &[bool]) -> BevRow {
     let (mut dist, mut nearest) = (vec![0f32; g.cells()], vec![[0i16; 2]; g.cells()]);
-    Edt::new().run_offsets(eff, g.rows, g.cols, &mut dist, &mut nearest);
+    Edt::new().run_offsets(eff, g.rows, g.cols, 1.0, &mut dist, &mut nearest);
     BevRow { nearest_eff: Memo::new(std::sync::Arc::new(nearest)), ..bev_from_eff(g, eff) }
 }
 
