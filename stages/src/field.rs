@@ -165,10 +165,9 @@ impl FieldScratch {
         // mode), where the f32 square root is correctly rounded; beyond, the f64 one rounded.
         let max_d2 = (g.rows - 1).pow(2) + (g.cols - 1).pow(2);
         if max_d2 < 1 << 24 {
-            escape_vectors(offsets, escape_speed, |dx: f32, dy: f32| (dx * dx + dy * dy).sqrt(), &mut escape);
+            escape_vectors(offsets, escape_speed, norm_f32, &mut escape);
         } else {
-            let norm = |dx: f32, dy: f32| (f64::from(dx) * f64::from(dx) + f64::from(dy) * f64::from(dy)).sqrt() as f32;
-            escape_vectors(offsets, escape_speed, norm, &mut escape);
+            escape_vectors(offsets, escape_speed, norm_f64, &mut escape);
         }
         let mut escape_f16 = vec![f16::ZERO; escape.len()];
         escape_f16.convert_from_f32_slice(&escape);
@@ -176,6 +175,17 @@ impl FieldScratch {
         stencils(reachable, g, (1.0 / g.res_m) as f32, &mut self.stencils);
         self.reachable = Some(reachable.clone());
     }
+}
+
+/// The length of an offset by an f32 square root: the EDT's distance while squared lengths are
+/// below 2^24.
+fn norm_f32(dx: f32, dy: f32) -> f32 {
+    (dx * dx + dy * dy).sqrt()
+}
+
+/// The length of an offset by an f64 square root rounded to f32: the EDT's distance.
+fn norm_f64(dx: f32, dy: f32) -> f32 {
+    (f64::from(dx) * f64::from(dx) + f64::from(dy) * f64::from(dy)).sqrt() as f32
 }
 
 /// `escape_speed` times the unit vector of every cell's offset to its nearest site, into
@@ -414,6 +424,40 @@ mod tests {
                 })
                 .collect();
             assert_eq!(got, want, "trial {trial}");
+        }
+    }
+
+    /// The escape vectors are `s_esc (offset / d)` with `d` the EDT's distance (the f64 square
+    /// root of the exact squared length, rounded to f32), with either norm: the f32 square root
+    /// agrees with it wherever squared lengths are exact in f32, and the f64 one everywhere.
+    #[test]
+    fn escape_vectors_divide_by_the_edt_distance() {
+        let mut state = 5u64;
+        let mut next = |below: u64| {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 33) % below) as i16
+        };
+        let small: Vec<[i16; 2]> = (0..4000).map(|k| if k % 9 == 0 { [0, 0] } else { [next(201) - 100, next(401) - 200] }).collect();
+        let large: Vec<[i16; 2]> = (0..4000).map(|_| [next(4001) - 2000, next(8001) - 4000]).collect();
+        let esc = 0.75f32;
+        let edt_distance = |[dr, dc]: [i16; 2]| ((i64::from(dr).pow(2) + i64::from(dc).pow(2)) as f64).sqrt() as f32;
+        let (mut via_f32, mut via_f64) = (Vec::new(), Vec::new());
+        for (offsets, f32_exact) in [(&small, true), (&large, false)] {
+            escape_vectors(offsets, esc, norm_f32, &mut via_f32);
+            escape_vectors(offsets, esc, norm_f64, &mut via_f64);
+            for (k, &o) in offsets.iter().enumerate() {
+                let d = edt_distance(o);
+                let inv_d = 1.0 / if d > 0.0 { d } else { 1.0 };
+                let want = [esc * (f32::from(o[0]) * inv_d), esc * (f32::from(o[1]) * inv_d)];
+                let got = [via_f64[2 * k], via_f64[2 * k + 1]];
+                assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits), "offset {o:?}");
+                if f32_exact {
+                    assert_eq!([via_f32[2 * k], via_f32[2 * k + 1]].map(f32::to_bits), want.map(f32::to_bits), "offset {o:?}");
+                }
+                if o == [0, 0] {
+                    assert_eq!(got.map(f32::to_bits), [0, 0], "a zero offset (a site) escapes nowhere");
+                }
+            }
         }
     }
 
