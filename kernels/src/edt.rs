@@ -10,8 +10,8 @@
 //! - Squared distances are computed in exact integer arithmetic, and `dist[i]` is bit-identical to
 //!   `((dr * dr + dc * dc) as f64).sqrt() as f32 * unit` of the minimal integer squared distance.
 //! - Tie-breaking (documented rule, followed exactly): among all sites at the minimal distance,
-//!   the nearest site is the one with the smallest column, and among those the smallest row. In other
-//!   words the chosen site minimises the key `(squared distance, site column, site row)`.
+//!   the nearest site is the one with the smallest column, and among those the smallest row. In
+//!   other words the chosen site minimises the key `(squared distance, site column, site row)`.
 //!
 //! Algorithm (Meijster-style, two separable passes):
 //! - Pass 1, per column: the distance to the nearest site above and below in the cell's own
@@ -442,8 +442,8 @@ impl Edt {
     }
 
     /// Distance transform of `is_site` (see the module doc for the exact contract and tie rule),
-    /// in units of `unit` cells: `dist[i]` is the distance in cells times `unit` in f32 (one
-    /// rounding; `unit = 1` gives cells, the cell size gives metres without a pass of its own).
+    /// in units of `unit` cells: `dist[i]` is the f32 distance in cells times `unit`, the same
+    /// f32 product a separate pass would give (`unit = 1` gives cells, the cell size metres).
     ///
     /// # Panics
     /// If a slice length differs from `rows * cols`, if a side is `2^29` cells or more, or if
