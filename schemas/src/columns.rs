@@ -5,62 +5,41 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use arrow_array::cast::AsArray;
-use arrow_array::types::{Float32Type, UInt16Type, UInt32Type, UInt8Type};
+use arrow_array::types::{Float16Type, Float32Type, UInt16Type, UInt32Type, UInt8Type};
 use arrow_array::{
-    Array, ArrayRef, BinaryArray, BooleanArray, FixedSizeBinaryArray, FixedSizeListArray, Float32Array, ListArray, RecordBatch,
-    StringArray, UInt16Array, UInt32Array, UInt8Array,
+    Array, ArrayRef, ArrowPrimitiveType, BinaryArray, BooleanArray, FixedSizeListArray, Float32Array, ListArray, PrimitiveArray,
+    RecordBatch, StringArray, UInt16Array, UInt32Array, UInt8Array,
 };
-use arrow_buffer::{Buffer, OffsetBuffer};
+use arrow_buffer::{ArrowNativeType, OffsetBuffer, ScalarBuffer};
 use arrow_schema::{DataType, Field, FieldRef, Schema};
 use half::f16;
 
 use crate::cells::{Background, CellValues};
 use crate::SchemaError;
 
-/// A value stored in raster blobs: little-endian, fixed width.
-pub trait RasterValue: Copy {
-    const BYTES: usize;
-    /// Writes the little-endian bytes into `out`, which is `BYTES` long.
-    fn put(self, out: &mut [u8]);
-    fn get(b: &[u8]) -> Self;
+/// A value of a raster column: an Arrow primitive (the column is a fixed-size list of them).
+pub trait RasterValue: ArrowNativeType + Copy {
+    type Arrow: ArrowPrimitiveType<Native = Self>;
 }
 
 impl RasterValue for u8 {
-    const BYTES: usize = 1;
-    fn put(self, out: &mut [u8]) {
-        out[0] = self;
-    }
-    fn get(b: &[u8]) -> Self {
-        b[0]
-    }
+    type Arrow = UInt8Type;
 }
 
 impl RasterValue for f32 {
-    const BYTES: usize = 4;
-    fn put(self, out: &mut [u8]) {
-        out.copy_from_slice(&self.to_le_bytes());
-    }
-    fn get(b: &[u8]) -> Self {
-        f32::from_le_bytes([b[0], b[1], b[2], b[3]])
-    }
+    type Arrow = Float32Type;
 }
 
 impl RasterValue for f16 {
-    const BYTES: usize = 2;
-    fn put(self, out: &mut [u8]) {
-        out.copy_from_slice(&self.to_le_bytes());
-    }
-    fn get(b: &[u8]) -> Self {
-        f16::from_le_bytes([b[0], b[1]])
-    }
+    type Arrow = Float16Type;
 }
 
-/// A row of a raster column: its number of values and their little-endian bytes.
+/// A row of a raster column: its number of values, written into a slice of that length.
 pub trait RasterRow<T: RasterValue> {
     /// Number of values.
     fn value_count(&self) -> usize;
-    /// Writes the row into `out`, `value_count() * T::BYTES` long.
-    fn write_le(&self, out: &mut [u8]);
+    /// Writes the row's values, row-major, into `out`, which is `value_count()` long.
+    fn write_into(&self, out: &mut [T]);
 }
 
 impl<T: RasterValue> RasterRow<T> for &[T] {
@@ -68,12 +47,8 @@ impl<T: RasterValue> RasterRow<T> for &[T] {
         <[T]>::len(self)
     }
 
-    fn write_le(&self, out: &mut [u8]) {
-        // Fixed-width chunks of a sized buffer: no length update per value, so the copy
-        // vectorises.
-        for (o, &x) in out.chunks_exact_mut(T::BYTES).zip(self.iter()) {
-            x.put(o);
-        }
+    fn write_into(&self, out: &mut [T]) {
+        out.copy_from_slice(self);
     }
 }
 
@@ -83,16 +58,55 @@ impl<T: RasterValue> RasterRow<T> for &CellValues<T> {
     }
 
     /// The background, then the values on the cells.
-    fn write_le(&self, out: &mut [u8]) {
+    fn write_into(&self, out: &mut [T]) {
         match self.background() {
-            Background::Uniform(x) => out.chunks_exact_mut(T::BYTES).for_each(|o| x.put(o)),
-            Background::Shared(b) => out.chunks_exact_mut(T::BYTES).zip(b.iter()).for_each(|(o, &x)| x.put(o)),
+            Background::Uniform(x) => out.fill(*x),
+            Background::Shared(b) => out.copy_from_slice(b),
         }
-        let width_bytes = self.width() * T::BYTES;
-        for (&cell, values) in self.cells().cells().iter().zip(CellValues::values(self).chunks_exact(self.width())) {
-            let at = cell as usize * width_bytes;
-            out[at..at + width_bytes].chunks_exact_mut(T::BYTES).zip(values).for_each(|(o, &x)| x.put(o));
+        let width = self.width();
+        for (&cell, values) in self.cells().cells().iter().zip(CellValues::values(self).chunks_exact(width)) {
+            let at = cell as usize * width;
+            out[at..at + width].copy_from_slice(values);
         }
+    }
+}
+
+/// The shape of one row of a raster column, in the canonical Arrow extension
+/// `arrow.fixed_shape_tensor`: the dimension sizes (row-major) and their names.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TensorShape {
+    pub shape: Vec<usize>,
+    pub dim_names: Vec<&'static str>,
+}
+
+/// Field metadata key of an Arrow extension type's name, and of its parameters.
+pub const EXTENSION_NAME_KEY: &str = "ARROW:extension:name";
+pub const EXTENSION_METADATA_KEY: &str = "ARROW:extension:metadata";
+/// The canonical extension of raster columns.
+pub const FIXED_SHAPE_TENSOR: &str = "arrow.fixed_shape_tensor";
+
+impl TensorShape {
+    pub fn new(shape: &[usize], dim_names: &[&'static str]) -> Self {
+        Self { shape: shape.to_vec(), dim_names: dim_names.to_vec() }
+    }
+
+    /// Number of values of one row.
+    pub fn values(&self) -> usize {
+        self.shape.iter().product()
+    }
+
+    /// The extension's parameters as JSON, e.g. `{"shape":[51,101],"dim_names":["x_fwd","y_lft"]}`.
+    pub fn metadata_json(&self) -> String {
+        let shape: Vec<String> = self.shape.iter().map(usize::to_string).collect();
+        let names: Vec<String> = self.dim_names.iter().map(|n| format!("{n:?}")).collect();
+        format!("{{\"shape\":[{}],\"dim_names\":[{}]}}", shape.join(","), names.join(","))
+    }
+
+    fn field_metadata(&self) -> HashMap<String, String> {
+        HashMap::from([
+            (EXTENSION_NAME_KEY.to_string(), FIXED_SHAPE_TENSOR.to_string()),
+            (EXTENSION_METADATA_KEY.to_string(), self.metadata_json()),
+        ])
     }
 }
 
@@ -161,25 +175,34 @@ impl Cols {
         self.push(name, Arc::new(fixed(Arc::new(Float32Array::from(flat)), DataType::Float32, n)), false);
         Ok(())
     }
-    /// A raster column: one FixedSizeBinary(n * width) blob per row holding the row's n values
-    /// little-endian, row-major. (Parquet writers spend per-value work on list leaves; a blob
-    /// is one value per row, and readers reshape it with the geometry in the metadata.) Rows
-    /// are dense slices or [`CellValues`] (expanded here).
-    pub fn raster<T: RasterValue, R: RasterRow<T>>(&mut self, name: &str, n: usize, v: impl Iterator<Item = R>) -> Result<(), SchemaError> {
-        let mut bytes = Vec::new();
-        let mut rows = 0usize;
+    /// A raster column: a FixedSizeList of the shape's values per row, row-major, marked as the
+    /// canonical `arrow.fixed_shape_tensor` extension with its shape and dimension names (so
+    /// pyarrow reads an ndarray, polars an Array and DuckDB a list, with no decoding by hand).
+    /// Rows are dense slices or [`CellValues`] (expanded here).
+    pub fn raster<T: RasterValue, R: RasterRow<T>>(
+        &mut self,
+        name: &str,
+        shape: &TensorShape,
+        v: impl Iterator<Item = R>,
+    ) -> Result<(), SchemaError> {
+        let n = shape.values();
+        let mut values: Vec<T> = Vec::new();
         for row in v {
             if row.value_count() != n {
                 return Err(SchemaError::Shape { column: name.to_string(), expected: n, got: row.value_count() });
             }
-            let start = bytes.len();
-            bytes.resize(start + n * T::BYTES, 0);
-            row.write_le(&mut bytes[start..]);
-            rows += 1;
+            let start = values.len();
+            values.resize(start + n, T::default());
+            row.write_into(&mut values[start..]);
         }
-        let width = (n * T::BYTES) as i32;
-        debug_assert_eq!(bytes.len(), rows * n * T::BYTES);
-        self.push(name, Arc::new(FixedSizeBinaryArray::new(width, Buffer::from_vec(bytes), None)), false);
+        let flat = PrimitiveArray::<T::Arrow>::new(ScalarBuffer::from(values), None);
+        // The extension's storage is a list of nullable items (pyarrow ignores the extension on
+        // non-nullable ones); no value is null.
+        let item = Arc::new(Field::new("item", T::Arrow::DATA_TYPE, true));
+        let list = FixedSizeListArray::new(item, n as i32, Arc::new(flat), None);
+        let field = Field::new(name, list.data_type().clone(), false).with_metadata(shape.field_metadata());
+        self.fields.push(field);
+        self.arrays.push(Arc::new(list));
         Ok(())
     }
 
@@ -280,11 +303,13 @@ impl<'a> ColReader<'a> {
     }
     /// The rows of a raster column of n values each.
     pub fn raster<T: RasterValue>(&self, name: &str, n: usize) -> Result<Vec<Vec<T>>, SchemaError> {
-        let col = self.column(name)?.as_fixed_size_binary_opt().ok_or_else(|| self.wrong(name))?;
-        if col.value_length() as usize != n * T::BYTES {
-            return Err(SchemaError::Shape { column: name.to_string(), expected: n * T::BYTES, got: col.value_length() as usize });
+        let list = self.column(name)?.as_fixed_size_list_opt().ok_or_else(|| self.wrong(name))?;
+        if list.value_length() as usize != n {
+            return Err(SchemaError::Shape { column: name.to_string(), expected: n, got: list.value_length() as usize });
         }
-        Ok((0..col.len()).map(|i| col.value(i).chunks_exact(T::BYTES).map(T::get).collect()).collect())
+        let values = list.values().as_primitive_opt::<T::Arrow>().ok_or_else(|| self.wrong(name))?.values();
+        let first = list.offset() * n;
+        Ok((0..list.len()).map(|i| values[first + i * n..first + (i + 1) * n].to_vec()).collect())
     }
 
     /// A List<FixedSizeList<f32, N>> column, row by row.

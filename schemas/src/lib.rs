@@ -19,12 +19,12 @@ pub use memo::Memo;
 pub use tables::*;
 
 /// Version of the dataset layout. Bump when any table's columns or meaning change.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 /// Version of the tables' byte encoding: the conversion of rows to Arrow and the Parquet writer's
 /// settings fixed in code. Bump it when the same rows and `[output]` settings would be written
 /// as different bytes: it is part of every stage's key, so the next build rewrites every file
 /// (as a clean build would write it) instead of keeping files in the old encoding.
-pub const WRITER_VERSION: u32 = 1;
+pub const WRITER_VERSION: u32 = 2;
 /// Name of the dataset format.
 pub const FORMAT_NAME: &str = "cofls-dataset";
 

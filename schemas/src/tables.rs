@@ -8,7 +8,7 @@ use arrow_array::{Array, RecordBatch};
 use half::f16;
 
 use crate::cells::{CellSet, CellValues};
-use crate::columns::{opt, opt_str, row_array, ColReader, Cols};
+use crate::columns::{opt, opt_str, row_array, ColReader, Cols, TensorShape};
 use crate::geometry::{RasterGeometry, RASTER_METADATA_KEY};
 use crate::memo::Memo;
 use crate::{SchemaError, SCHEMA_VERSION};
@@ -38,9 +38,26 @@ impl FieldDtype {
 }
 
 /// How per-cell columns are stored (also in every raster table's metadata).
-pub const RASTER_ENCODING: &str = "per-cell columns are fixed_size_binary blobs, one per row: rows*cols values \
-(rows*cols*2 for fields), little-endian, row-major; mask and pred u8, d_free d_obs d_w d_m f32, field f16 or f32 \
-as cofls.field_dtype says";
+pub const RASTER_ENCODING: &str = "per-cell columns are arrow.fixed_shape_tensor extension arrays (fixed-size lists, \
+one per row, row-major, shape in the field's ARROW:extension:metadata): (rows, cols) for mask and pred (u8) and \
+d_free d_obs d_w d_m (f32), (rows, cols, 2) for field (f16 or f32 as cofls.field_dtype says)";
+
+impl TableContext {
+    /// One value per raster cell: (rows, cols).
+    pub fn cell_shape(&self) -> TensorShape {
+        TensorShape::new(&[self.geometry.rows, self.geometry.cols], &["x_fwd", "y_lft"])
+    }
+
+    /// Two components (v_fwd, v_lft) per raster cell: (rows, cols, 2).
+    pub fn vector_shape(&self) -> TensorShape {
+        TensorShape::new(&[self.geometry.rows, self.geometry.cols, 2], &["x_fwd", "y_lft", "component"])
+    }
+
+    /// A trajectory: (points, 2) of (x_fwd, y_lft).
+    pub fn trajectory_shape(&self) -> TensorShape {
+        TensorShape::new(&[self.trajectory_points, 2], &["point", "component"])
+    }
+}
 
 /// A table: its name, and conversion of its rows to and from one Arrow batch.
 pub trait Table: Sized {
@@ -450,7 +467,7 @@ impl Table for BevRow {
     const RASTER: bool = true;
 
     fn to_batch(rows: &[Self], ctx: &TableContext) -> Result<RecordBatch, SchemaError> {
-        let n = ctx.geometry.cells();
+        let shape = ctx.cell_shape();
         let mut c = Cols::default();
         c.str("episode_id", rows.iter().map(|r| r.episode_id.as_str()));
         c.u32("frame_idx", rows.iter().map(|r| r.frame_idx));
@@ -459,9 +476,9 @@ impl Table for BevRow {
         c.u32("n_free", rows.iter().map(|r| r.n_free));
         c.u32("n_vis", rows.iter().map(|r| r.n_vis));
         c.u32("n_eff", rows.iter().map(|r| r.n_eff));
-        c.raster("mask", n, rows.iter().map(|r| r.mask.as_slice()))?;
-        c.raster("d_free", n, rows.iter().map(|r| r.d_free.as_slice()))?;
-        c.raster("d_obs", n, rows.iter().map(|r| r.d_obs.as_slice()))?;
+        c.raster("mask", &shape, rows.iter().map(|r| r.mask.as_slice()))?;
+        c.raster("d_free", &shape, rows.iter().map(|r| r.d_free.as_slice()))?;
+        c.raster("d_obs", &shape, rows.iter().map(|r| r.d_obs.as_slice()))?;
         c.finish(metadata::<Self>(ctx, &[("cofls.mask_bits", "1 = M_free, 2 = M_vis, 4 = M_eff".to_string())]))
     }
 
@@ -545,7 +562,7 @@ impl Table for GeodesicRow {
     const RASTER: bool = true;
 
     fn to_batch(rows: &[Self], ctx: &TableContext) -> Result<RecordBatch, SchemaError> {
-        let n = ctx.geometry.cells();
+        let shape = ctx.cell_shape();
         let mut c = Cols::default();
         c.str("episode_id", rows.iter().map(|r| r.episode_id.as_str()));
         c.u32("frame_idx", rows.iter().map(|r| r.frame_idx));
@@ -563,9 +580,9 @@ impl Table for GeodesicRow {
         c.f32("w_g", rows.iter().map(|r| r.w_g));
         c.f32("w_obs", rows.iter().map(|r| r.w_obs));
         c.f32("b_obs", rows.iter().map(|r| r.b_obs));
-        c.raster("d_w", n, rows.iter().map(|r| &r.d_w))?;
-        c.raster("d_m", n, rows.iter().map(|r| &r.d_m))?;
-        c.raster("pred", n, rows.iter().map(|r| &r.pred))?;
+        c.raster("d_w", &shape, rows.iter().map(|r| &r.d_w))?;
+        c.raster("d_m", &shape, rows.iter().map(|r| &r.d_m))?;
+        c.raster("pred", &shape, rows.iter().map(|r| &r.pred))?;
         let steps = "codes 0..7 = (d_row, d_col) (1,0) (1,1) (0,1) (-1,1) (-1,0) (-1,-1) (0,-1) (1,-1); 255 = none";
         c.finish(metadata::<Self>(ctx, &[("cofls.pred_codes", steps.to_string())]))
     }
@@ -689,7 +706,7 @@ impl Table for FieldRow {
     const RASTER: bool = true;
 
     fn to_batch(rows: &[Self], ctx: &TableContext) -> Result<RecordBatch, SchemaError> {
-        let n = 2 * ctx.geometry.cells();
+        let shape = ctx.vector_shape();
         let mut c = Cols::default();
         c.str("episode_id", rows.iter().map(|r| r.episode_id.as_str()));
         c.u32("frame_idx", rows.iter().map(|r| r.frame_idx));
@@ -705,7 +722,7 @@ impl Table for FieldRow {
                         FieldValues::F32(_) => Err(wrong()),
                     })
                     .collect::<Result<_, _>>()?;
-                c.raster("field", n, vals.into_iter())?;
+                c.raster("field", &shape, vals.into_iter())?;
             }
             FieldDtype::F32 => {
                 let vals: Vec<&CellValues<f32>> = rows
@@ -715,7 +732,7 @@ impl Table for FieldRow {
                         FieldValues::F16(_) => Err(wrong()),
                     })
                     .collect::<Result<_, _>>()?;
-                c.raster("field", n, vals.into_iter())?;
+                c.raster("field", &shape, vals.into_iter())?;
             }
         }
         c.finish(metadata::<Self>(ctx, &[("cofls.field_dtype", ctx.field_dtype.as_str().to_string())]))
@@ -774,7 +791,6 @@ impl Table for TargetRow {
     const NAME: &'static str = "targets";
 
     fn to_batch(rows: &[Self], ctx: &TableContext) -> Result<RecordBatch, SchemaError> {
-        let n = 2 * ctx.trajectory_points;
         let mut c = Cols::default();
         c.str("episode_id", rows.iter().map(|r| r.episode_id.as_str()));
         c.u32("frame_idx", rows.iter().map(|r| r.frame_idx));
@@ -782,7 +798,7 @@ impl Table for TargetRow {
         c.u16("candidate", rows.iter().map(|r| r.candidate));
         c.str("family", rows.iter().map(|r| r.family.as_str()));
         c.str("instruction", rows.iter().map(|r| r.instruction.as_str()));
-        c.fixed_f32("trajectory", n, rows.iter().map(|r| r.trajectory.as_slice()))?;
+        c.raster("trajectory", &ctx.trajectory_shape(), rows.iter().map(|r| r.trajectory.as_slice()))?;
         c.f32("path_length_m", rows.iter().map(|r| r.path_length_m));
         c.opt_u8("action", rows.iter().map(|r| r.action));
         c.bool("training_eligible", rows.iter().map(|r| r.training_eligible));
@@ -922,6 +938,45 @@ mod tests {
         assert!(Arc::ptr_eq(back[0].reachable(), back[1].reachable()));
         assert_eq!(back[2].reachable().cells(), &[3, 4]);
         assert_eq!((back[0].d_w.get(13), back[0].d_w.get(12), back[0].pred.get(12)), (0.0, f32::INFINITY, PRED_NONE));
+    }
+
+    /// Every raster column is a fixed-size list of its numeric type marked as the canonical
+    /// `arrow.fixed_shape_tensor` with its row-major shape, so that other readers need no
+    /// decoder; and it survives a Parquet round trip with that marking.
+    #[test]
+    fn raster_columns_are_fixed_shape_tensors_of_their_documented_shape() {
+        use crate::columns::{EXTENSION_METADATA_KEY, EXTENSION_NAME_KEY, FIXED_SHAPE_TENSOR};
+        use crate::parquet_io::{decode_parquet, encode_parquet, WriteOptions};
+        let ctx = ctx();
+        let a = reach(&ctx, &[4, 5]);
+        let rows = vec![geodesic_row(&a, 0, vec![1.0, 0.0], f32::INFINITY, vec![2, PRED_NONE])];
+        let opts = WriteOptions { row_group_rows: 8, zstd_level: 1 };
+        let bytes = encode_parquet(&GeodesicRow::to_batch(&rows, &ctx).unwrap(), "test", opts).unwrap();
+        let batch = decode_parquet(bytes).unwrap();
+        for (name, dt) in
+            [("d_w", arrow_schema::DataType::Float32), ("d_m", arrow_schema::DataType::Float32), ("pred", arrow_schema::DataType::UInt8)]
+        {
+            let field = batch.schema().field_with_name(name).unwrap().clone();
+            assert_eq!(field.metadata().get(EXTENSION_NAME_KEY).map(String::as_str), Some(FIXED_SHAPE_TENSOR));
+            let shape = field.metadata().get(EXTENSION_METADATA_KEY).unwrap();
+            assert_eq!(shape, r#"{"shape":[5,9],"dim_names":["x_fwd","y_lft"]}"#);
+            match field.data_type() {
+                arrow_schema::DataType::FixedSizeList(item, 45) => assert_eq!(item.data_type(), &dt, "{name}"),
+                other => panic!("{name} is {other}"),
+            }
+        }
+        assert_eq!(GeodesicRow::from_batch(&batch, &ctx).unwrap(), rows);
+        let field = FieldRow {
+            episode_id: "e".into(),
+            frame_idx: 0,
+            slot: 0,
+            candidate: 0,
+            field: FieldValues::F16(CellValues::dense(vec![f16::from_f32(0.5); 90], 2).unwrap()),
+        };
+        let batch = FieldRow::to_batch(std::slice::from_ref(&field), &ctx).unwrap();
+        let meta = batch.schema().field_with_name("field").unwrap().metadata().clone();
+        assert_eq!(meta[EXTENSION_METADATA_KEY], r#"{"shape":[5,9,2],"dim_names":["x_fwd","y_lft","component"]}"#);
+        assert_eq!(FieldRow::from_batch(&batch, &ctx).unwrap(), vec![field]);
     }
 
     #[test]

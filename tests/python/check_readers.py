@@ -1,5 +1,6 @@
 """Reads every table of a cofls dataset with pyarrow, DuckDB and polars and checks the documented
-columns, types, raster geometry and the shapes of a trainer's joined sample.
+columns, types, raster geometry, that every raster column reads as numeric arrays of its
+documented shape in all three (no decoding by hand), and the shapes of a trainer's joined sample.
 
 Usage: python check_readers.py OUT_DIR
 """
@@ -35,6 +36,19 @@ COLUMNS = {
 }
 
 
+# Raster columns: (table, column, numpy dtype, shape given the raster's rows and cols).
+RASTERS = [
+    ("bev", "mask", "uint8", lambda r, c: (r, c)),
+    ("bev", "d_free", "float32", lambda r, c: (r, c)),
+    ("bev", "d_obs", "float32", lambda r, c: (r, c)),
+    ("geodesic", "d_w", "float32", lambda r, c: (r, c)),
+    ("geodesic", "d_m", "float32", lambda r, c: (r, c)),
+    ("geodesic", "pred", "uint8", lambda r, c: (r, c)),
+    ("fields", "field", "float16", lambda r, c: (r, c, 2)),
+    ("targets", "trajectory", "float32", lambda r, c: (101, 2)),
+]
+
+
 def fail(msg):
     print(f"FAIL: {msg}")
     sys.exit(1)
@@ -54,19 +68,23 @@ def check_pyarrow(out, manifest):
         if missing:
             fail(f"pyarrow: {table} lacks {missing}")
         md = {k.decode(): v.decode() for k, v in (dataset.schema.metadata or {}).items()}
-        if md.get("cofls.schema_version") != "1":
+        if md.get("cofls.schema_version") != "2":
             fail(f"pyarrow: {table} has no schema version in its metadata")
         if table in ("bev", "geodesic", "fields"):
             geo = json.loads(md["cofls.raster"])
             if (geo["rows"], geo["cols"]) != (raster["rows"], raster["cols"]):
                 fail(f"pyarrow: {table} raster metadata {geo} differs from the manifest")
-    fields = pq.read_table(files_of(out, "fields")[0])
-    ftype = fields.schema.field("field").type
-    if not pa.types.is_fixed_size_binary(ftype) or ftype.byte_width != 2 * 2 * cells:
-        fail(f"pyarrow: fields.field is {ftype}, expected fixed_size_binary[{4 * cells}] (f16 blobs)")
-    v = np.frombuffer(fields.column("field")[0].as_py(), dtype="<f2").reshape(raster["rows"], raster["cols"], 2)
-    if not np.isfinite(v).all():
-        fail("pyarrow: a stored field has non-finite values")
+    for table, col, dtype, shape_of in RASTERS:
+        shape = shape_of(raster["rows"], raster["cols"])
+        t = pq.read_table(files_of(out, table)[0], columns=[col])
+        ctype = t.schema.field(col).type
+        if not isinstance(ctype, pa.FixedShapeTensorType) or tuple(ctype.shape) != shape:
+            fail(f"pyarrow: {table}.{col} is {ctype}, expected arrow.fixed_shape_tensor of shape {shape}")
+        arr = t.column(col).combine_chunks().to_numpy_ndarray()
+        if arr.shape != (t.num_rows, *shape) or arr.dtype != np.dtype(dtype):
+            fail(f"pyarrow: {table}.{col} reads as {arr.dtype} {arr.shape}, expected {dtype} {(t.num_rows, *shape)}")
+        if col == "field" and not np.isfinite(arr).all():
+            fail("pyarrow: a stored field has non-finite values")
     print(f"pyarrow: {len(COLUMNS)} tables, columns and raster metadata ok")
 
 
@@ -81,7 +99,7 @@ def check_duckdb(out, manifest):
     if by_reason != counts.get("rejects", {}):
         fail(f"duckdb: rejects by reason {by_reason} differ from the manifest {counts.get('rejects')}")
     sample = con.sql(f"""
-        SELECT t.episode_id, t.frame_idx, t.slot, s.instruction, s.family, t.action, octet_length(f.field) AS n_field,
+        SELECT t.episode_id, t.frame_idx, t.slot, s.instruction, s.family, t.action, len(f.field) AS n_field,
                len(t.trajectory) AS n_traj
         FROM read_parquet({files_of(out, 'targets')!r}) t
         JOIN read_parquet({files_of(out, 'fields')!r}) f USING (episode_id, frame_idx, slot, candidate)
@@ -89,8 +107,13 @@ def check_duckdb(out, manifest):
         JOIN read_parquet({files_of(out, 'frames')!r}) fr USING (episode_id, frame_idx)
         LIMIT 50""").fetchall()
     cells = manifest["raster"]["rows"] * manifest["raster"]["cols"]
-    if not sample or any(r[6] != 4 * cells or r[7] != 202 for r in sample):
+    if not sample or any(r[6] != 2 * cells or r[7] != 202 for r in sample):
         fail("duckdb: joined sample has wrong shapes")
+    for table, col, _, shape_of in RASTERS:
+        n = int(np.prod(shape_of(manifest["raster"]["rows"], manifest["raster"]["cols"])))
+        lens, total = con.sql(f"SELECT min(len({col})), sum(list_sum({col})::DOUBLE) FROM read_parquet({files_of(out, table)[:1]!r})").fetchall()[0]
+        if lens != n or total is None:
+            fail(f"duckdb: {table}.{col} lists have {lens} numeric values, expected {n}")
     print(f"duckdb: row counts match the manifest; joined sample of {len(sample)} ok")
 
 
@@ -106,12 +129,18 @@ def check_polars(out, manifest):
     joined = t.join(f, on=["episode_id", "frame_idx", "slot", "candidate"]).join(s, on=["episode_id", "frame_idx", "candidate"])
     if joined.height != t.height:
         fail(f"polars: the trainer join lost rows ({joined.height} of {t.height})")
-    field = np.frombuffer(joined["field"][0], dtype="<f2").reshape(rows, cols, 2)
-    traj = np.asarray(joined["trajectory"][0].to_list(), dtype=np.float32).reshape(101, 2)
+    field = joined["field"].to_numpy()[0].reshape(rows, cols, 2)
+    traj = joined["trajectory"].to_numpy()[0].reshape(101, 2)
     if field.shape != (rows, cols, 2) or not np.all(traj[0] == 0):
         fail("polars: sample shapes or trajectory origin wrong")
+    for table, col, dtype, shape_of in RASTERS:
+        shape = shape_of(rows, cols)
+        s = pl.read_parquet(files_of(out, table)[0], columns=[col])[col]
+        values = s.to_numpy()
+        if values.shape[0] != len(s) or int(np.prod(values.shape[1:])) != int(np.prod(shape)) or values.dtype.kind not in "uif":
+            fail(f"polars: {table}.{col} reads as {s.dtype} {values.shape}, expected numeric arrays of shape {shape}")
     g = pl.read_parquet(files_of(out, "geodesic")[0])
-    d_w = np.frombuffer(g["d_w"][0], dtype="<f4").reshape(rows, cols)
+    d_w = g["d_w"].to_numpy()[0].reshape(rows, cols)
     if not np.isfinite(d_w).any():
         fail("polars: geodesic d_w has no finite value")
     print(f"polars: every table reads; trainer join keeps {joined.height} rows; field {field.shape}, trajectory {traj.shape}")

@@ -167,13 +167,16 @@ def load_config(dataset_dir, bundle_dir):
 # Loading (untimed)
 
 
-def fixed_binary(column, dtype, n_values):
-    """A fixed_size_binary column (one little-endian row-major raster per row) as (rows, n)."""
+def raster_values(column, dtype, n_values=None):
+    """A raster column (arrow.fixed_shape_tensor over a fixed-size list, one row-major raster per
+    row) as an (rows, n) array of dtype; n is checked when given."""
     arr = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
-    width = arr.type.byte_width
-    data = np.frombuffer(arr.buffers()[1], dtype=np.uint8, count=len(arr) * width, offset=arr.offset * width)
-    out = data.view(np.dtype(dtype).newbyteorder("<")).reshape(len(arr), -1)
-    assert out.shape[1] == n_values, (out.shape, n_values)
+    if isinstance(arr, pa.ExtensionArray):
+        arr = arr.storage
+    flat = arr.flatten().to_numpy(zero_copy_only=False)
+    assert flat.dtype == np.dtype(dtype), (flat.dtype, dtype)
+    out = flat.reshape(len(arr), -1)
+    assert n_values is None or out.shape[1] == n_values, (out.shape, n_values)
     return out
 
 
@@ -896,8 +899,8 @@ def read_table(dataset_dir, table, part, columns=None):
 def rust_geodesic_frames(t, g):
     """Rust `geodesic` rows grouped by frame as FrameGeo (reachable set = finite D_w)."""
     n = g.cells
-    d_w, d_m = fixed_binary(t.column("d_w"), "<f4", n), fixed_binary(t.column("d_m"), "<f4", n)
-    pred = fixed_binary(t.column("pred"), "u1", n)
+    d_w, d_m = raster_values(t.column("d_w"), "<f4", n), raster_values(t.column("d_m"), "<f4", n)
+    pred = raster_values(t.column("pred"), "u1", n)
     cols = {c: t.column(c).to_pylist() for c in ["episode_id", "frame_idx", "slot", "candidate", "family", "agent_row",
                                                  "agent_col", "goal_row", "goal_col", "stop_snapped", "agent_d_w",
                                                  "agent_d_m", "b_obs", "w_g"]}
@@ -924,9 +927,9 @@ def rel_diff(a, b):
 def check_bev(frames, bevs, dataset_dir, part, g, st):
     t = read_table(dataset_dir, "bev", part)
     n = g.cells
-    mask = fixed_binary(t.column("mask"), "u1", n)
-    d_free = fixed_binary(t.column("d_free"), "<f4", n)
-    d_obs = fixed_binary(t.column("d_obs"), "<f4", n)
+    mask = raster_values(t.column("mask"), "u1", n)
+    d_free = raster_values(t.column("d_free"), "<f4", n)
+    d_obs = raster_values(t.column("d_obs"), "<f4", n)
     ep, fi = t.column("episode_id").to_pylist(), t.column("frame_idx").to_pylist()
     ar, ac = t.column("agent_row").to_pylist(), t.column("agent_col").to_pylist()
     rust_rows = {(e, f): i for i, (e, f) in enumerate(zip(ep, fi))}
@@ -1056,7 +1059,7 @@ def check_fields(frames, geos, fields, rust_geo, fields_iso, dataset_dir, part, 
     g = cfg.raster
     t = read_table(dataset_dir, "fields", part)
     dtype = "<f2" if cfg.field["dtype"] == "f16" else "<f4"
-    raw = fixed_binary(t.column("field"), dtype, 2 * g.cells).reshape(t.num_rows, -1, 2)
+    raw = raster_values(t.column("field"), dtype, 2 * g.cells).reshape(t.num_rows, -1, 2)
     idx = {(e, f, s): i for i, (e, f, s) in enumerate(zip(t.column("episode_id").to_pylist(), t.column("frame_idx").to_pylist(),
                                                              t.column("slot").to_pylist()))}
     esc = float(cfg.field["escape_speed"])
@@ -1117,7 +1120,7 @@ def check_targets(tg: SlotTargets, tg_iso: SlotTargets, dataset_dir, part, st):
     t = read_table(dataset_dir, "targets", part)
     keys = list(zip(t.column("episode_id").to_pylist(), t.column("frame_idx").to_pylist(), t.column("slot").to_pylist()))
     idx = {k: i for i, k in enumerate(keys)}
-    traj = np.array(t.column("trajectory").to_pylist(), dtype=np.float32).reshape(t.num_rows, -1, 2) if t.num_rows else np.zeros((0, 1, 2))
+    traj = raster_values(t.column("trajectory"), "<f4").reshape(t.num_rows, -1, 2) if t.num_rows else np.zeros((0, 1, 2))
     plen = t.column("path_length_m").to_numpy()
     act = np.array([-1 if a is None else a for a in t.column("action").to_pylist()])
     elig = np.array(t.column("training_eligible").to_pylist(), dtype=bool)
