@@ -41,6 +41,9 @@ impl BundleLayout {
     pub fn semantic(&self, scene: &str) -> PathBuf {
         self.scene_dir(scene).join("semantic.json")
     }
+    pub fn served(&self) -> PathBuf {
+        self.root.join("served.json")
+    }
     pub fn replay(&self, split: &str, episode_id: &str) -> PathBuf {
         self.root.join("replay").join(split).join(format!("{episode_id}.parquet"))
     }

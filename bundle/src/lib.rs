@@ -7,6 +7,7 @@
 //!          subinstructions/FGR2R_<split>.json | LandmarkRxR_<split>.json
 //!          scenes/<scene>/navmesh.obj, scenes/<scene>/semantic.json
 //!          replay/<split>/<episode_id>.parquet
+//!          served.json                        (optional: which episodes are replayed)
 //! ```
 //! This crate reads (and, for `cofls synth`, writes) every one of those formats. It does file I/O
 //! and parsing only; validation of content against the rest of the episode is the ingest stage's
@@ -20,6 +21,7 @@ pub mod navmesh;
 pub mod pylit;
 pub mod replay;
 pub mod semantic;
+pub mod served;
 pub mod subinstr;
 pub mod vlnce;
 

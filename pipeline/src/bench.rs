@@ -7,11 +7,11 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use crate::build::prepare;
+use crate::build::{prepare, Prepared};
 use crate::config::{Config, ResolvedConfig};
 use crate::error::PipelineError;
 use crate::registry::stage_def;
-use crate::store::OutputLayout;
+use crate::store::{OutputLayout, StatCache};
 use crate::work::{rows, ShardWork};
 
 pub struct BenchOptions {
@@ -200,7 +200,8 @@ fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
 /// fastest round (on a shared machine the minimum is the figure least disturbed by neighbours).
 fn kernel_run(bundle: &Path, work: &Path, res_m: f64, threads: usize, rounds: usize) -> Result<KernelRun, PipelineError> {
     let out = OutputLayout::new(work.join("kernel-scratch"));
-    let (run, shards) = prepare(bundle, &out, res_config(res_m)?, "stat-cache.json")?;
+    let cache = StatCache::load(out.private_dir().join("stat-cache.json"));
+    let Prepared { run, shards, .. } = prepare(bundle, &out, res_config(res_m)?, cache)?;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| PipelineError::Build(e.to_string()))?;
     let (ingest, expand) = (stage_def("ingest"), stage_def("expand"));
     let (Some(ingest), Some(expand)) = (ingest, expand) else { return Err(PipelineError::Build("registry lacks ingest/expand".into())) };

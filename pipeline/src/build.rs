@@ -16,7 +16,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::ResolvedConfig;
 use crate::error::PipelineError;
-use crate::inputs::BundleIndex;
+use crate::inputs::{BundleIndex, InputLoss};
+use crate::losses::{account_losses, LossSummary};
 use crate::manifest::{assemble_manifest, load_previous_entries, write_manifest, PartManifest};
 use crate::plan::{in_part, plan_shards, Shard};
 use crate::progress::Progress;
@@ -32,6 +33,10 @@ pub struct BuildOptions {
     /// `Some((i, n))` builds only part i of n (round-robin over shards) and writes a part manifest.
     pub part: Option<(u32, u32)>,
     pub progress: bool,
+    /// Build and write the dataset whatever it loses: input files that take out a whole split or
+    /// scene (without it, such a bundle fails before anything is written), and more rejected
+    /// episodes or frames than `pipeline.max_reject_fraction`. The losses are still reported.
+    pub keep_going: bool,
 }
 
 /// What happened to one (stage, shard).
@@ -66,6 +71,8 @@ pub struct BuildReport {
     pub part: Option<(u32, u32)>,
     /// Peak resident memory of the build process.
     pub peak_rss_bytes: Option<u64>,
+    /// What the build lost, and what it did not serve.
+    pub losses: LossSummary,
 }
 
 impl BuildReport {
@@ -106,18 +113,24 @@ fn config_hashes_with_writer(config: &ResolvedConfig, writer: u32) -> BTreeMap<&
         .collect()
 }
 
-/// Prepares a run: the bundle index, the shard plan and the context.
-pub fn prepare(
-    bundle: &Path,
-    out: &OutputLayout,
-    config: ResolvedConfig,
-    cache_name: &str,
-) -> Result<(RunContext, Vec<Shard>), PipelineError> {
-    let cache = StatCache::load(out.private_dir().join(cache_name));
+/// A run ready to start: its context, the shard plan, and the input files that take out a
+/// whole split or scene.
+pub struct Prepared {
+    pub run: RunContext,
+    pub shards: Vec<Shard>,
+    pub losses: Vec<InputLoss>,
+}
+
+/// Prepares a run: the bundle index, the shard plan, the context and every scene loaded (so a
+/// broken scene is known before anything runs). Reads only.
+pub fn prepare(bundle: &Path, out: &OutputLayout, config: ResolvedConfig, cache: StatCache) -> Result<Prepared, PipelineError> {
     let index = BundleIndex::open(bundle, &cache)?;
     let shards = plan_shards(&index, config.get().pipeline.episodes_per_shard);
     let run = RunContext::new(index, config, out.clone(), cache)?;
-    Ok((run, shards))
+    let mut losses = run.index.split_losses.clone();
+    losses.extend(run.index.scene_losses(&run.scenes));
+    losses.sort_by(|a, b| (&a.scope, &a.file).cmp(&(&b.scope, &b.file)));
+    Ok(Prepared { run, shards, losses })
 }
 
 fn lock_name(part: Option<(u32, u32)>) -> String {
@@ -149,12 +162,19 @@ pub fn build(opts: BuildOptions) -> Result<BuildReport, PipelineError> {
 
 fn build_in_pool(opts: &BuildOptions) -> Result<BuildReport, PipelineError> {
     let out = OutputLayout::new(&opts.out);
-    let _lock = acquire_lock(&out, opts.part)?;
     let cache_name = match opts.part {
         None => "stat-cache.json".to_string(),
         Some((i, n)) => format!("stat-cache-part-{i}-of-{n}.json"),
     };
-    let (run, shards) = prepare(&opts.bundle, &out, opts.config.clone(), &cache_name)?;
+    let Prepared { run, shards, losses } =
+        prepare(&opts.bundle, &out, opts.config.clone(), StatCache::load(out.private_dir().join(cache_name)))?;
+    for loss in &losses {
+        tracing::warn!("{loss}");
+    }
+    if !losses.is_empty() && !opts.keep_going {
+        return Err(PipelineError::InputsLost { files: losses.len() });
+    }
+    let _lock = acquire_lock(&out, opts.part)?;
     let previous = load_previous_entries(&out);
     let selected: Vec<&Shard> = shards.iter().filter(|s| in_part(s.index, opts.part)).collect();
     let own = |p: &Path| opts.part.is_none() || owned_by_part(p, opts.part);
@@ -174,13 +194,14 @@ fn build_in_pool(opts: &BuildOptions) -> Result<BuildReport, PipelineError> {
         done.iter().map(|(e, d)| ((d.stage.clone(), e.shard), e.clone())).collect();
     let manifest = assemble_manifest(&run, &shards, &entries, &hashes)?;
     report.counts = manifest.counts.clone();
+    report.losses = account_losses(&run, &entries, &losses)?;
     match opts.part {
         Some((i, n)) => {
             let part = PartManifest { part: i, parts: n, manifest };
             part.write(&out)?;
         }
         None => {
-            check_reject_fraction(&run, &manifest)?;
+            report.losses.check_reject_fraction(run.config.get().pipeline.max_reject_fraction, opts.keep_going)?;
             write_manifest(&out, &manifest)?;
             report.manifest_written = true;
             finish_full_build(&out, &manifest);
@@ -221,24 +242,6 @@ fn write_report(out: &OutputLayout, report: &BuildReport) {
     if let Ok(bytes) = serde_json::to_vec_pretty(report) {
         let _ = write_atomic(&out.build_record(), &bytes);
     }
-}
-
-fn check_reject_fraction(run: &RunContext, manifest: &Manifest) -> Result<(), PipelineError> {
-    let max = run.config.get().pipeline.max_reject_fraction;
-    if max >= 1.0 {
-        return Ok(());
-    }
-    let get = |k: &str| manifest.counts.get(k).and_then(|v| v.as_u64()).unwrap_or(0);
-    let (input, rejected) = (get("input_episodes"), get("episodes_rejected"));
-    let unreadable = run.index.file_rejects.len();
-    let fraction = rejected as f64 / input.max(1) as f64;
-    if fraction > max || unreadable > 0 {
-        return Err(PipelineError::Build(format!(
-            "{rejected} of {input} episodes rejected ({:.1}%) and {unreadable} unreadable input files; pipeline.max_reject_fraction is {max} (see the rejects table)",
-            100.0 * fraction
-        )));
-    }
-    Ok(())
 }
 
 /// After the manifest is in place: the journal is no longer needed, and files no manifest names
@@ -302,9 +305,39 @@ pub fn decide<'p>(
     }
 }
 
-/// The key of (stage, shard) given the keys of its upstream outputs.
-pub fn upstream_keys(def: &StageDef, done: &BTreeMap<&'static str, Arc<StageShardEntry>>) -> Vec<Digest> {
-    def.upstream.iter().map(|u| done.get(u).and_then(|e| Digest::from_hex(&e.key)).unwrap_or_default()).collect()
+/// What the key of one (stage, shard) is made of, and the key.
+pub struct ShardKey {
+    pub key: Digest,
+    pub version: u32,
+    pub config_hash: Digest,
+    pub upstream_keys: Vec<Digest>,
+    pub input_fingerprint: Digest,
+}
+
+impl ShardKey {
+    /// The key of `def` on `shard` as a build computes it, given the current entries of the
+    /// shard's upstream stages (reused or recomputed) and the stages' config hashes.
+    pub fn of(
+        def: &StageDef,
+        shard: &Shard,
+        done: &BTreeMap<&'static str, Arc<StageShardEntry>>,
+        hashes: &BTreeMap<&'static str, Digest>,
+    ) -> Self {
+        let upstream_keys: Vec<Digest> =
+            def.upstream.iter().map(|u| done.get(u).and_then(|e| Digest::from_hex(&e.key)).unwrap_or_default()).collect();
+        let config_hash = hashes.get(def.name).copied().unwrap_or_default();
+        let key = stage_key(def.name, def.version, &config_hash, &upstream_keys, &shard.fingerprint);
+        Self { key, version: def.version, config_hash, upstream_keys, input_fingerprint: shard.fingerprint }
+    }
+
+    pub fn parts(&self) -> KeyParts<'_> {
+        KeyParts {
+            version: self.version,
+            config_hash: &self.config_hash,
+            upstream_keys: &self.upstream_keys,
+            input_fingerprint: &self.input_fingerprint,
+        }
+    }
 }
 
 fn process_shard(
@@ -317,19 +350,16 @@ fn process_shard(
     let mut work = ShardWork::new(run, shard);
     let mut out = Vec::new();
     for (k, def) in STAGES.iter().enumerate() {
-        let ups = upstream_keys(def, &work.entries);
-        let cfg_hash = hashes.get(def.name).copied().unwrap_or_default();
-        let key = stage_key(def.name, def.version, &cfg_hash, &ups, &shard.fingerprint);
-        let parts = KeyParts { version: def.version, config_hash: &cfg_hash, upstream_keys: &ups, input_fingerprint: &shard.fingerprint };
+        let key = ShardKey::of(def, shard, &work.entries, hashes);
         let prev = previous.get(&(def.name.to_string(), shard.index));
         let (mut compute_s, mut write_s) = (0.0, 0.0);
-        let (entry, cause) = match decide(run, def, prev, &parts, &key) {
+        let (entry, cause) = match decide(run, def, prev, &key.parts(), &key.key) {
             Ok(prev) => (Arc::new(prev.clone()), None),
             Err(cause) => {
                 let started = Instant::now();
                 let output = (def.run)(&mut work)?;
                 compute_s = started.elapsed().as_secs_f64();
-                let entry = write_outputs(run, def, shard, &key, &parts, output)?;
+                let entry = write_outputs(run, def, shard, &key, output)?;
                 write_s = started.elapsed().as_secs_f64() - compute_s;
                 (Arc::new(entry), Some(cause.as_str().to_string()))
             }
@@ -358,8 +388,7 @@ fn write_outputs(
     run: &RunContext,
     def: &StageDef,
     shard: &Shard,
-    key: &Digest,
-    parts: &KeyParts<'_>,
+    key: &ShardKey,
     output: StageOutput,
 ) -> Result<StageShardEntry, PipelineError> {
     let mut files = BTreeMap::new();
@@ -377,11 +406,11 @@ fn write_outputs(
     }
     let entry = StageShardEntry {
         shard: shard.index,
-        key: key.to_hex(),
+        key: key.key.to_hex(),
         version: def.version,
-        config_hash: parts.config_hash.to_hex(),
-        input_fingerprint: parts.input_fingerprint.to_hex(),
-        upstream_keys: parts.upstream_keys.iter().map(Digest::to_hex).collect(),
+        config_hash: key.config_hash.to_hex(),
+        input_fingerprint: key.input_fingerprint.to_hex(),
+        upstream_keys: key.upstream_keys.iter().map(Digest::to_hex).collect(),
         files,
         counts: output.counts,
     };

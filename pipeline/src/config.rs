@@ -19,14 +19,17 @@ use crate::error::PipelineError;
 #[serde(default, deny_unknown_fields)]
 pub struct PipelineConfig {
     pub episodes_per_shard: usize,
-    /// Largest fraction of input episodes that may be rejected before the build fails
-    /// (1.0 = never fail on rejects).
+    /// Largest fraction of the episodes, and of the frames, that may be rejected before the build
+    /// fails (1.0 = never fail on rejects; `build --keep-going` writes the dataset anyway).
+    /// Candidate rejects never count: dropping candidates is part of expansion. The default, 0.05, is far above what a healthy bundle
+    /// loses (the synthetic and carved real bundles lose none; a Habitat export loses the odd
+    /// episode to sliding) and far below what a broken export or sensor setting does.
     pub max_reject_fraction: f64,
 }
 
 impl Default for PipelineConfig {
     fn default() -> Self {
-        Self { episodes_per_shard: 4, max_reject_fraction: 1.0 }
+        Self { episodes_per_shard: 4, max_reject_fraction: 0.05 }
     }
 }
 

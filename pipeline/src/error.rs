@@ -13,8 +13,18 @@ pub enum PipelineError {
     Io { message: String, path: PathBuf },
     #[error("dataset table {table} of shard {shard}: {message}")]
     Table { table: String, shard: u32, message: String },
+    #[error("{} (see the warnings above); fix the bundle, or pass --keep-going to build the rest", lost_files(*files))]
+    InputsLost { files: usize },
     #[error("{0}")]
     Build(String),
+}
+
+fn lost_files(n: usize) -> String {
+    if n == 1 {
+        "an input file takes out a whole split or scene".to_string()
+    } else {
+        format!("{n} input files take out whole splits or scenes")
+    }
 }
 
 impl PipelineError {

@@ -9,6 +9,7 @@ use cofls_bundle::layout::scene_name;
 use cofls_bundle::meta::{BundleMeta, Dataset};
 use cofls_bundle::navmesh::read_navmesh;
 use cofls_bundle::semantic::read_semantics;
+use cofls_bundle::served::{read_served, ServedList};
 use cofls_bundle::subinstr::{read_fgr2r, read_landmark_rxr, AnnotatedPath, SubinstructionFile};
 use cofls_bundle::vlnce::{read_episode_file, read_gt_file, EpisodeRecord, GtEntry, GtFile};
 use cofls_bundle::{BundleError, BundleLayout, ReasonCode};
@@ -53,12 +54,69 @@ pub struct BundleIndex {
     pub layout: BundleLayout,
     pub meta: BundleMeta,
     pub splits: BTreeMap<String, SplitSources>,
-    /// Sorted by (split, scene, episode id in natural order).
+    /// The served episodes, sorted by (split, scene, episode id in natural order).
     pub units: Vec<EpisodeUnit>,
     /// Rejects that belong to no episode (an unreadable episode file, an entry without an id).
     pub file_rejects: Vec<RejectRow>,
+    /// Episodes of the episode files that the bundle's `served.json` does not serve.
+    pub unserved: Vec<UnservedEpisode>,
+    /// Files whose failure takes out a whole split (episode, GT or sub-instruction file).
+    pub split_losses: Vec<InputLoss>,
     /// BLAKE3 of every file of the bundle.
     pub files: BTreeMap<String, FileDigest>,
+}
+
+/// An episode the bundle carries in its episode file but does not replay.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UnservedEpisode {
+    pub split: String,
+    pub episode_id: String,
+    /// The bundle's reason, or `None` when it did not examine the episode (e.g. beyond the
+    /// generator's `--limit`).
+    pub reason: Option<String>,
+}
+
+/// What an input file's failure takes out.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub enum LossScope {
+    Split(String),
+    Scene(String),
+}
+
+/// An input file whose failure takes out a whole split or scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputLoss {
+    pub scope: LossScope,
+    /// How many episodes it takes out; `None` when they cannot be counted (an unreadable
+    /// episode file).
+    pub episodes: Option<usize>,
+    pub reason: ReasonCode,
+    pub message: String,
+    /// Relative to the bundle root.
+    pub file: String,
+}
+
+impl std::fmt::Display for InputLoss {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let what = match &self.scope {
+            LossScope::Split(s) => format!("split {s}"),
+            LossScope::Scene(s) => format!("scene {s}"),
+        };
+        let count = match self.episodes {
+            Some(n) => plural(n, "episode"),
+            None => "all its episodes".to_string(),
+        };
+        write!(f, "{what} lost ({count}): {}: {}: {}", self.reason, self.message, self.file)
+    }
+}
+
+/// `n thing` or `n things`.
+pub fn plural(n: usize, thing: &str) -> String {
+    if n == 1 {
+        format!("1 {thing}")
+    } else {
+        format!("{n} {thing}s")
+    }
 }
 
 /// Natural order of episode ids: numeric ids by value, before other ids in byte order.
@@ -99,36 +157,59 @@ fn file_reject(split: &str, e: &BundleError, rel: &str) -> RejectRow {
 }
 
 impl BundleIndex {
-    /// Reads the bundle's metadata and annotation files and fingerprints every episode.
+    /// Reads the bundle's metadata and annotation files and fingerprints every served episode.
+    /// Reads only: nothing is written, whatever fails.
     pub fn open(root: &Path, cache: &StatCache) -> Result<Self, PipelineError> {
         let layout = BundleLayout::new(root);
-        if !root.is_dir() {
+        if !root.exists() {
             return Err(PipelineError::io("the bundle directory does not exist", root));
         }
+        if !root.is_dir() {
+            return Err(PipelineError::io("the bundle is not a directory (give the directory that holds bundle.json)", root));
+        }
         let meta = layout.read_meta()?;
+        let served = read_served(&layout.served())?;
         let files = hash_all_files(&layout, cache)?;
         let digest_of = |rel: &str| files.get(rel).and_then(|f| Digest::from_hex(&f.blake3));
         let meta_hash = digest_of("bundle.json").unwrap_or_default();
         let split_names = layout.splits().map_err(|e| PipelineError::io_err(e, "cannot list episode files", &root.join("episodes")))?;
-        let mut splits = BTreeMap::new();
-        let mut units = Vec::new();
-        let mut file_rejects = Vec::new();
+        let mut index = Self {
+            layout: layout.clone(),
+            meta,
+            splits: BTreeMap::new(),
+            units: Vec::new(),
+            file_rejects: Vec::new(),
+            unserved: Vec::new(),
+            split_losses: Vec::new(),
+            files: BTreeMap::new(),
+        };
         for split in split_names {
             let ep_rel = format!("episodes/{split}.json.gz");
-            let sources = read_split_sources(&layout, meta.dataset, &split);
+            let sources = read_split_sources(&layout, index.meta.dataset, &split);
             match read_episode_file(&layout.episodes(&split)) {
-                Err(e) => file_rejects.push(file_reject(&split, &e, &ep_rel)),
+                Err(e) => {
+                    index.split_losses.push(InputLoss {
+                        scope: LossScope::Split(split.clone()),
+                        episodes: None,
+                        reason: e.reason,
+                        message: e.message.clone(),
+                        file: ep_rel.clone(),
+                    });
+                    index.file_rejects.push(file_reject(&split, &e, &ep_rel));
+                }
                 Ok(file) => {
+                    let first = index.units.len();
                     for bad in file.bad_entries {
                         match bad.episode_id {
-                            Some(id) => units.push(EpisodeUnit {
+                            Some(id) if served.as_ref().is_none_or(|s| s.serves(&split, &id)) => index.units.push(EpisodeUnit {
                                 split: split.clone(),
                                 episode_id: id,
                                 scene: String::new(),
                                 record: Err(format!("entry {} of the episode file: {}", bad.index, bad.message)),
                                 fingerprint: CanonicalHasher::new("cofls/bad-entry").str(&bad.message).finish(),
                             }),
-                            None => file_rejects.push(file_reject(
+                            Some(id) => index.unserved.push(unserved(served.as_ref(), &split, id)),
+                            None => index.file_rejects.push(file_reject(
                                 &split,
                                 &BundleError::new(
                                     ReasonCode::EpisodesFileUnreadable,
@@ -140,9 +221,13 @@ impl BundleIndex {
                         }
                     }
                     for ep in file.episodes {
+                        if !served.as_ref().is_none_or(|s| s.serves(&split, &ep.episode_id)) {
+                            index.unserved.push(unserved(served.as_ref(), &split, ep.episode_id.clone()));
+                            continue;
+                        }
                         let scene = scene_name(&ep.scene_id);
-                        let fingerprint = episode_fingerprint(&meta_hash, &split, &scene, &ep, &sources, meta.dataset, &digest_of);
-                        units.push(EpisodeUnit {
+                        let fingerprint = episode_fingerprint(&meta_hash, &split, &scene, &ep, &sources, index.meta.dataset, &digest_of);
+                        index.units.push(EpisodeUnit {
                             split: split.clone(),
                             episode_id: ep.episode_id.clone(),
                             scene,
@@ -150,14 +235,64 @@ impl BundleIndex {
                             fingerprint,
                         });
                     }
+                    let episodes = index.units.len() - first;
+                    index.split_losses.extend(annotation_losses(&split, &sources, episodes));
                 }
             }
-            splits.insert(split, sources);
+            index.splits.insert(split, sources);
         }
-        units.sort_by(|a, b| a.split.cmp(&b.split).then(a.scene.cmp(&b.scene)).then(id_order(&a.episode_id, &b.episode_id)));
-        dedup_ids(&mut units, &mut file_rejects);
-        Ok(Self { layout, meta, splits, units, file_rejects, files })
+        index.units.sort_by(|a, b| a.split.cmp(&b.split).then(a.scene.cmp(&b.scene)).then(id_order(&a.episode_id, &b.episode_id)));
+        dedup_ids(&mut index.units, &mut index.file_rejects);
+        index.files = files;
+        Ok(index)
     }
+
+    /// Every scene the served episodes use whose files cannot be loaded, with the episodes it
+    /// takes out (loading them into `scenes`, where the stages find them again).
+    pub fn scene_losses(&self, scenes: &SceneCache) -> Vec<InputLoss> {
+        let mut per_scene: BTreeMap<&str, usize> = BTreeMap::new();
+        for u in self.units.iter().filter(|u| u.record.is_ok()) {
+            *per_scene.entry(u.scene.as_str()).or_default() += 1;
+        }
+        let list: Vec<(&str, usize)> = per_scene.into_iter().collect();
+        let failed: Vec<Option<InputLoss>> = list
+            .par_iter()
+            .map(|&(scene, n)| {
+                scenes.get(&self.layout, scene).err().map(|e| InputLoss {
+                    scope: LossScope::Scene(scene.to_string()),
+                    episodes: Some(n),
+                    reason: e.reason,
+                    message: e.message.clone(),
+                    file: e.path.strip_prefix(&self.layout.root).unwrap_or(&e.path).to_string_lossy().into_owned(),
+                })
+            })
+            .collect();
+        failed.into_iter().flatten().collect()
+    }
+}
+
+fn unserved(served: Option<&ServedList>, split: &str, episode_id: String) -> UnservedEpisode {
+    let reason = served.and_then(|s| s.reason(split, &episode_id)).map(str::to_string);
+    UnservedEpisode { split: split.to_string(), episode_id, reason }
+}
+
+/// An unreadable GT or sub-instruction file takes out every episode of its split.
+fn annotation_losses(split: &str, sources: &SplitSources, episodes: usize) -> Vec<InputLoss> {
+    let loss = |e: &BundleError, file: &str| InputLoss {
+        scope: LossScope::Split(split.to_string()),
+        episodes: Some(episodes),
+        reason: e.reason,
+        message: e.message.clone(),
+        file: file.to_string(),
+    };
+    let mut out = Vec::new();
+    if let Err(e) = &sources.gt {
+        out.push(loss(e, &sources.gt_rel));
+    }
+    if let Err(e) = &sources.subinstructions {
+        out.push(loss(e, &sources.subinstructions_rel));
+    }
+    out
 }
 
 /// Two entries with the same id in one split cannot both be built: keep the first, reject the rest.

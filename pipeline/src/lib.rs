@@ -8,6 +8,7 @@ pub mod config;
 pub mod default_bundle;
 pub mod error;
 pub mod inputs;
+pub mod losses;
 pub mod manifest;
 pub mod plan;
 pub mod progress;

@@ -181,6 +181,8 @@ pub fn merge(out: &OutputLayout) -> Result<Manifest, PipelineError> {
         stage.shards = all;
     }
     merged.counts = aggregate_counts(merged.stages.values().flat_map(|s| s.shards.iter()));
+    let max = merged.config.pointer("/pipeline/max_reject_fraction").and_then(serde_json::Value::as_f64).unwrap_or(1.0);
+    crate::losses::LossSummary::of_manifest(&merged).check_reject_fraction(max, false)?;
     write_manifest(out, &merged)?;
     let _ = std::fs::remove_dir_all(out.private_dir().join("journal"));
     Ok(merged)

@@ -10,14 +10,16 @@ pub struct Shard {
     pub index: u32,
     /// Indices into `BundleIndex::units`.
     pub units: Vec<usize>,
-    /// Shard 0 also carries the rejects that belong to no episode.
+    /// Shard 0 also carries the rejects that belong to no episode and the count of the
+    /// episodes the bundle does not serve.
     pub carries_file_rejects: bool,
     pub fingerprint: Digest,
 }
 
 pub fn plan_shards(index: &BundleIndex, episodes_per_shard: usize) -> Vec<Shard> {
     let n = index.units.len();
-    let count = n.div_ceil(episodes_per_shard.max(1)).max(usize::from(!index.file_rejects.is_empty()));
+    let bundle_level = !index.file_rejects.is_empty() || !index.unserved.is_empty();
+    let count = n.div_ceil(episodes_per_shard.max(1)).max(usize::from(bundle_level));
     (0..count)
         .map(|s| {
             let units: Vec<usize> = (s * episodes_per_shard..((s + 1) * episodes_per_shard).min(n)).collect();
@@ -33,6 +35,7 @@ pub fn plan_shards(index: &BundleIndex, episodes_per_shard: usize) -> Vec<Shard>
                 for r in &index.file_rejects {
                     h.str(&r.split).str(&r.reason).str(&r.message).str(r.file.as_deref().unwrap_or(""));
                 }
+                h.u64(index.unserved.len() as u64);
             }
             Shard { index: s as u32, units, carries_file_rejects: carries, fingerprint: h.finish() }
         })
@@ -41,13 +44,11 @@ pub fn plan_shards(index: &BundleIndex, episodes_per_shard: usize) -> Vec<Shard>
 
 /// Parses a `--shard I/N` argument.
 pub fn parse_shard_spec(s: &str) -> Result<(u32, u32), String> {
-    let (i, n) = s.split_once('/').ok_or_else(|| format!("--shard {s:?}: expected I/N, e.g. 0/4"))?;
-    let (i, n): (u32, u32) = (
-        i.trim().parse().map_err(|_| format!("--shard {s:?}: I is not a number"))?,
-        n.trim().parse().map_err(|_| format!("--shard {s:?}: N is not a number"))?,
-    );
+    let (i, n) = s.split_once('/').ok_or("expected I/N, e.g. 0/4")?;
+    let (i, n): (u32, u32) =
+        (i.trim().parse().map_err(|_| "I of I/N is not a number")?, n.trim().parse().map_err(|_| "N of I/N is not a number")?);
     if n == 0 || i >= n {
-        return Err(format!("--shard {s:?}: need 0 <= I < N"));
+        return Err("need 0 <= I < N".to_string());
     }
     Ok((i, n))
 }

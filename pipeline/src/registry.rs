@@ -139,8 +139,58 @@ fn output<T: Table + Send + Sync + 'static>(table: &str, rows: Arc<Vec<T>>) -> T
     TableRows { table: table.to_string(), rows }
 }
 
+/// Counts rejects by reason (`rejects.<reason>`) and by what each takes out
+/// (`rejects_<level>.<reason>`, see [`reject_level`]).
 fn count_rejects(counts: &mut BTreeMap<String, u64>, rejects: &[RejectRow]) {
     count_by(counts, "rejects", rejects.iter().map(|r| r.reason.as_str()));
+    for level in RejectLevel::ALL {
+        let of_level = rejects.iter().filter(|r| reject_level(r) == level).map(|r| r.reason.as_str());
+        count_by(counts, &format!("rejects_{}", level.as_str()), of_level);
+    }
+}
+
+/// What a reject row takes out of the dataset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum RejectLevel {
+    /// A whole input file whose episodes cannot be listed (an unreadable episode file).
+    File,
+    /// An episode and all its frames.
+    Episode,
+    /// One frame of an episode.
+    Frame,
+    /// One candidate instruction of a frame: a normal part of expansion (candidates whose goal
+    /// is not navigable or not reachable are dropped; backups take their slots).
+    Candidate,
+}
+
+impl RejectLevel {
+    pub const ALL: [RejectLevel; 4] = [Self::File, Self::Episode, Self::Frame, Self::Candidate];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::File => "file",
+            Self::Episode => "episode",
+            Self::Frame => "frame",
+            Self::Candidate => "candidate",
+        }
+    }
+}
+
+/// What a reject row takes out: candidate reasons are candidate-level whether or not the
+/// candidate got a number in the pool (expand drops some before ranking), the others by the
+/// keys the row carries.
+pub fn reject_level(r: &RejectRow) -> RejectLevel {
+    let candidate_reason =
+        matches!(ReasonCode::parse(&r.reason), Some(ReasonCode::CandidateNoNavigableGoal | ReasonCode::CandidateGoalUnreachable));
+    if candidate_reason {
+        return RejectLevel::Candidate;
+    }
+    match (&r.episode_id, r.frame_idx, r.candidate) {
+        (_, _, Some(_)) => RejectLevel::Candidate,
+        (_, Some(_), None) => RejectLevel::Frame,
+        (Some(_), None, None) => RejectLevel::Episode,
+        (None, None, None) => RejectLevel::File,
+    }
 }
 
 /// Adds `{prefix}.{value}` counts of `values` (tallied by borrowed value first: one key string
@@ -245,6 +295,9 @@ fn run_ingest(work: &mut ShardWork<'_>) -> Result<StageOutput, PipelineError> {
     let mut rejects: Vec<RejectRow> = if w.shard.carries_file_rejects { w.run.index.file_rejects.clone() } else { Vec::new() };
     let mut counts = BTreeMap::new();
     counts.insert("input_episodes".to_string(), units.len() as u64);
+    if w.shard.carries_file_rejects && !w.run.index.unserved.is_empty() {
+        counts.insert("episodes_not_served".to_string(), w.run.index.unserved.len() as u64);
+    }
     for r in results {
         if r.episode.is_none() {
             *counts.entry("episodes_rejected".to_string()).or_default() += 1;

@@ -129,6 +129,11 @@ impl StatCache {
         Self { path: Some(path), entries: Mutex::new(entries), dirty: Mutex::new(false) }
     }
 
+    /// A cache that is read but never saved (for commands that must not write).
+    pub fn read_only(path: PathBuf) -> Self {
+        Self { path: None, ..Self::load(path) }
+    }
+
     /// Size and BLAKE3 of a file, from the cache when its stat is unchanged.
     pub fn hash_file(&self, path: &Path) -> std::io::Result<(u64, Digest)> {
         let meta = std::fs::metadata(path)?;

@@ -92,9 +92,15 @@ fn every_broken_episode_is_rejected_with_its_reason_and_file() {
     write_gz_raw(&bundle.join("episodes/badgt_gt.json.gz"), b"[1, 2,");
 
     let out = dir.join("out");
-    let cfg = config("");
-    let report = run_build(&bundle, &out, &cfg, 2);
+    // Broken on purpose far beyond what a build accepts by default: whole splits and scenes
+    // are lost, and more episodes than the default reject fraction.
+    let cfg = config("[pipeline]\nmax_reject_fraction = 1.0\n");
+    let refused = try_build(&bundle, &out, &cfg, 2, false).unwrap_err().to_string();
+    assert!(refused.contains("5 input files take out whole splits or scenes"), "{refused}");
+    assert!(!out.exists(), "a build refused before it starts writes nothing");
+    let report = try_build(&bundle, &out, &cfg, 2, true).unwrap();
     assert!(report.manifest_written);
+    assert_eq!(report.losses.input_losses.len(), 5, "{:#?}", report.losses);
     let ctx = default_context(&cfg);
     let rejects: Vec<RejectRow> = read_table(&out, "rejects/ingest", &ctx);
     let built: Vec<EpisodeRow> = read_table(&out, "episodes", &ctx);
@@ -154,17 +160,8 @@ fn too_many_rejects_fail_the_build_and_keep_the_previous_manifest() {
         std::fs::remove_file(e.path()).unwrap();
     }
     let cfg = config("[pipeline]\nmax_reject_fraction = 0.5\n");
-    let err = cofls_pipeline::build::build(cofls_pipeline::build::BuildOptions {
-        bundle: bundle.clone(),
-        out: out.clone(),
-        config: cfg,
-        threads: 1,
-        part: None,
-        progress: false,
-    })
-    .unwrap_err()
-    .to_string();
-    assert!(err.contains("2 of 3 episodes rejected"), "{err}");
+    let err = try_build(&bundle, &out, &cfg, 1, false).unwrap_err().to_string();
+    assert!(err.contains("2 of 3 episodes (66.7 %)") && err.contains("max_reject_fraction = 0.5"), "{err}");
     assert_eq!(std::fs::read(out.join("manifest.json")).unwrap(), before);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -30,8 +30,9 @@ fn exit_codes_and_messages() {
     assert!(text(&o).contains("escape_sped") && text(&o).contains("bad.toml"), "{}", text(&o));
 
     let o = cofls(&["build", "--bundle", dir.join("nowhere").to_str().unwrap(), "--out", dir.join("o").to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(1));
-    assert!(text(&o).contains("nowhere"), "{}", text(&o));
+    assert_eq!(o.status.code(), Some(2), "a bundle that does not exist is a usage error");
+    assert!(text(&o).contains("nowhere does not exist"), "{}", text(&o));
+    assert!(!dir.join("o").exists(), "a build that fails before it starts leaves nothing behind");
 
     // `config` prints a complete config that builds.
     let printed = cofls(&["config"]);

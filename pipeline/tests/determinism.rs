@@ -30,6 +30,7 @@ fn thread_counts_and_shard_orders_give_identical_bytes() {
             threads: 2,
             part: Some((i, 3)),
             progress: false,
+            keep_going: false,
         })
         .unwrap();
     }
@@ -53,6 +54,7 @@ fn merge_refuses_missing_parts_and_mismatched_configs() {
             threads: 1,
             part: Some((i, 2)),
             progress: false,
+            keep_going: false,
         })
         .unwrap()
     };

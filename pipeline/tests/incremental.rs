@@ -80,8 +80,10 @@ fn an_expansion_change_recomputes_expand_and_its_descendants_only() {
     run_build(&f.bundle, &out, &config(BASE), 2);
     let changed = format!("{BASE}[expand]\nseed = 99\n");
     let st = status(&f.bundle, &OutputLayout::new(&out), config(&changed)).unwrap();
-    let causes: BTreeMap<&str, Vec<Option<&str>>> =
-        STAGES.iter().map(|s| (s.name, st.rows.iter().filter(|r| r.0 == s.name).map(|r| r.2.map(|c| c.as_str())).collect())).collect();
+    let causes: BTreeMap<&str, Vec<Option<&str>>> = STAGES
+        .iter()
+        .map(|s| (s.name, st.rows.iter().filter(|r| r.0 == s.name).map(|r| r.2.as_ref().map(|c| c.cause.as_str())).collect()))
+        .collect();
     assert!(causes["ingest"].iter().chain(&causes["bev"]).all(Option::is_none));
     assert!(causes["expand"].iter().all(|c| *c == Some("CONFIG")));
     for s in ["geodesic", "field", "targets"] {
@@ -198,7 +200,7 @@ fn corrupt_and_truncated_shards_are_found_by_verify_and_rebuilt() {
     assert!(lines.contains("CORRUPT  data/fields/part-00001.parquet") && lines.contains("EXTRA    data/bev/part-09999.parquet"), "{lines}");
 
     let st = status(&f.bundle, &layout, cfg.clone()).unwrap();
-    let corrupt: Vec<_> = st.rows.iter().filter(|r| r.2.is_some()).map(|r| (r.0, r.1, r.2.map(|c| c.as_str()))).collect();
+    let corrupt: Vec<_> = st.rows.iter().filter(|r| r.2.is_some()).map(|r| (r.0, r.1, r.2.as_ref().map(|c| c.cause.as_str()))).collect();
     assert_eq!(corrupt, vec![("field", 1, Some("CORRUPT")), ("ingest", 2, Some("CORRUPT"))]);
     let report = run_build(&f.bundle, &out, &cfg, 2);
     assert_eq!(recomputed(&report), expect(&[("ingest", 1), ("field", 1)]));

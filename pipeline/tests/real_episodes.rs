@@ -71,12 +71,40 @@ fn served_real_episodes_build_with_every_frame_and_their_real_texts() {
         assert_eq!(fr[0].sub_idx, 0);
         assert_eq!(usize::from(fr[fr.len() - 1].sub_idx), subs.len() - 1);
     }
-    // Every real episode of the file is accounted for: built, or rejected with a reason (the
-    // unserved ones have no replay).
+    // Every real episode of the file is accounted for: built, or not served by the bundle (its
+    // served.json lists the served ones); none is a reject.
+    let list = cofls_bundle::served::read_served(&bundle.join("served.json")).unwrap().unwrap();
     for rec in &real.episodes {
         let built = served.contains(&rec.episode_id.as_str());
-        let rejected = rejects.iter().any(|r| r.episode_id.as_deref() == Some(rec.episode_id.as_str()) && r.frame_idx.is_none());
-        assert!(built ^ rejected, "episode {}", rec.episode_id);
+        assert_eq!(built, list.serves("val_unseen", &rec.episode_id), "episode {}", rec.episode_id);
     }
+    assert!(rejects.iter().all(|r| r.episode_id.is_none() || served.contains(&r.episode_id.as_deref().unwrap_or(""))));
+    let m = cofls_pipeline::manifest::read_manifest(&cofls_pipeline::store::OutputLayout::new(&out)).unwrap();
+    assert_eq!(m.counts["episodes_not_served"].as_u64(), Some((real.episodes.len() - served.len()) as u64));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A `--limit 5` bundle of real episodes builds exactly its 5 served episodes, in as few shards
+/// as they need (not one shard per episode of the real file).
+#[test]
+fn a_limited_real_bundle_builds_only_its_served_episodes() {
+    let dir = scratch("real-limit");
+    let bundle = dir.join("bundle");
+    let opts = cofls_synth::FromEpisodesOptions { episodes_dir: fixtures(), split: "val_unseen".into(), limit: Some(5), seed: 0 };
+    let report = cofls_synth::write_bundle_from_episodes(&bundle, &opts).unwrap();
+    assert_eq!(report.episodes_written, 5, "{report:?}");
+    let out = dir.join("out");
+    let cfg = config("");
+    let build = run_build(&bundle, &out, &cfg, 2);
+    let per_shard = cfg.get().pipeline.episodes_per_shard;
+    assert!(build.shards as usize <= 5usize.div_ceil(per_shard), "{} shards", build.shards);
+    let episodes: Vec<EpisodeRow> = read_table(&out, "episodes", &default_context(&cfg));
+    assert_eq!(episodes.len(), 5);
+    let real = read_episode_file(&fixtures().join("r2r_ce/val_unseen.json.gz")).unwrap();
+    assert_eq!(build.losses.episodes_not_served as usize, real.episodes.len() - 5);
+    assert_eq!(build.losses.episodes_rejected, 0, "unserved episodes are not rejects");
+    let data_files = cofls_pipeline::build::list_files(&out.join("data")).len();
+    let tables: usize = cofls_pipeline::registry::STAGES.iter().map(|s| s.tables.len()).sum();
+    assert_eq!(data_files, tables * build.shards as usize, "one file per table and shard");
     let _ = std::fs::remove_dir_all(&dir);
 }

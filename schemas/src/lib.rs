@@ -45,6 +45,7 @@ pub enum SchemaError {
     Invalid(String),
     #[error("arrow: {0}")]
     Arrow(String),
-    #[error("parquet: {0}")]
+    /// The Parquet library's message (which names itself: "Parquet error: ...").
+    #[error("{0}")]
     Parquet(String),
 }

@@ -10,6 +10,7 @@ use std::path::Path;
 
 use cofls_bundle::images::{encode_gray16, encode_rgb8};
 use cofls_bundle::replay::encode_replay;
+use cofls_bundle::served::{ServedList, SplitServed, Unserved};
 use cofls_bundle::{BundleLayout, BundleMeta};
 use cofls_schemas::ReplayRow;
 use rayon::prelude::*;
@@ -23,7 +24,7 @@ use crate::walk;
 use crate::SynthReport;
 
 /// Top-level entries of a bundle written by this crate.
-const BUNDLE_ENTRIES: [&str; 6] = ["bundle.json", "synth_report.json", "episodes", "subinstructions", "scenes", "replay"];
+const BUNDLE_ENTRIES: [&str; 7] = ["bundle.json", "synth_report.json", "served.json", "episodes", "subinstructions", "scenes", "replay"];
 
 pub(crate) fn prepare_out_dir(dir: &Path) -> Result<(), SynthError> {
     if !dir.exists() {
@@ -132,6 +133,19 @@ pub(crate) fn write_replay(
     })?;
     write_bytes(&path, &bytes)?;
     Ok(rows.len())
+}
+
+/// `served.json`: the episodes of `split` replayed in the bundle, and why the examined others
+/// are not.
+pub(crate) fn write_served(
+    layout: &BundleLayout,
+    split: &str,
+    served: Vec<String>,
+    unserved: &[(String, String)],
+) -> Result<(), SynthError> {
+    let unserved = unserved.iter().map(|(id, reason)| Unserved { episode_id: id.clone(), reason: reason.clone() }).collect();
+    let list = ServedList::new(std::collections::BTreeMap::from([(split.to_string(), SplitServed { served, unserved })]));
+    write_json(&layout.served(), &list)
 }
 
 pub(crate) fn write_report(out_dir: &Path, report: &SynthReport, extra: Value) -> Result<(), SynthError> {

@@ -303,6 +303,7 @@ pub(crate) fn write(out_dir: &Path, opts: &FromEpisodesOptions) -> Result<SynthR
         .par_iter()
         .map(|&(s, ctx)| output::write_replay(&layout, &opts.split, &s.id, &ctx.scene, &s.poses, &s.actions, &cam))
         .collect::<Result<_, _>>()?;
+    output::write_served(&layout, &opts.split, replayed.iter().map(|(s, _)| s.id.clone()).collect(), &unserved)?;
     let report =
         SynthReport { episodes_written: replayed.len(), frames_written: frames.iter().sum(), scenes_written: ctxs.len(), unserved };
     let generator = json!({

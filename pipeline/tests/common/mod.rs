@@ -32,6 +32,17 @@ pub fn config(toml: &str) -> ResolvedConfig {
 }
 
 pub fn run_build(bundle: &Path, out: &Path, config: &ResolvedConfig, threads: usize) -> BuildReport {
+    try_build(bundle, out, config, threads, false).unwrap()
+}
+
+/// A build that may fail, optionally going past inputs that take out whole splits or scenes.
+pub fn try_build(
+    bundle: &Path,
+    out: &Path,
+    config: &ResolvedConfig,
+    threads: usize,
+    keep_going: bool,
+) -> Result<BuildReport, cofls_pipeline::error::PipelineError> {
     build(BuildOptions {
         bundle: bundle.to_path_buf(),
         out: out.to_path_buf(),
@@ -39,8 +50,8 @@ pub fn run_build(bundle: &Path, out: &Path, config: &ResolvedConfig, threads: us
         threads,
         part: None,
         progress: false,
+        keep_going,
     })
-    .unwrap()
 }
 
 /// Every file of a dataset directory except the private `.cofls/` and `parts/`, by relative path.
