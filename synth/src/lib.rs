@@ -41,6 +41,7 @@ use std::path::{Path, PathBuf};
 pub use cofls_bundle::meta::Dataset;
 
 mod annotations;
+mod bench;
 mod carve;
 mod error;
 mod floorplan;
@@ -60,6 +61,7 @@ mod scene;
 mod synthetic;
 mod walk;
 
+pub use bench::{render_benchmark, RenderBench};
 pub use error::SynthError;
 pub use palette::ALLOWED_OBJECT_CATEGORIES;
 

@@ -13,6 +13,7 @@ pub(crate) enum Purpose {
     CarveRooms = 8,
     CarveFurniture = 9,
     RegionNames = 10,
+    Bench = 11,
 }
 
 /// splitmix64's output function: a bijective 64-bit mixer.
