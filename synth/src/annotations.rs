@@ -29,10 +29,6 @@ pub(crate) fn scene_id(name: &str) -> String {
     format!("synth/{name}/{name}.glb")
 }
 
-fn xyz(p: [f64; 2], y: f64) -> [f64; 3] {
-    [p[0], y, p[1]]
-}
-
 /// An episode's id in the JSON: an int for R2R, a string for RxR (as in the real datasets).
 fn json_id(dataset: Dataset, n: usize) -> Value {
     match dataset {
@@ -50,9 +46,7 @@ fn instruction_id(n: usize) -> usize {
 }
 
 fn episode_json(p: &Planned, n: usize, scene: &Scene, dataset: Dataset, vocab: &[String]) -> Value {
-    let y = scene.floor_y;
     let start = p.follow.locations[0];
-    let goal = *p.path.last().unwrap_or(&start);
     let text = p.instructions[p.own].text();
     let instruction = match dataset {
         Dataset::R2r => {
@@ -66,12 +60,12 @@ fn episode_json(p: &Planned, n: usize, scene: &Scene, dataset: Dataset, vocab: &
         "episode_id": json_id(dataset, n),
         "trajectory_id": trajectory_id(n),
         "scene_id": scene_id(&scene.name),
-        "start_position": xyz(start, y),
+        "start_position": start,
         "start_rotation": quat_from_yaw(p.start_yaw_rad),
         "info": {"geodesic_distance": p.geodesic_m},
-        "goals": [{"position": xyz(goal, y), "radius": GOAL_RADIUS_M}],
+        "goals": [{"position": p.goal, "radius": GOAL_RADIUS_M}],
         "instruction": instruction,
-        "reference_path": p.reference.iter().map(|&q| xyz(q, y)).collect::<Vec<_>>(),
+        "reference_path": p.reference,
     })
 }
 
@@ -88,11 +82,11 @@ fn vocab_json(vocab: &[String]) -> Value {
     })
 }
 
-fn gt_json(p: &Planned, y: f64) -> Value {
+fn gt_json(p: &Planned) -> Value {
     let forward_steps = p.follow.locations.len() - 1;
     json!({
         "actions": p.follow.actions,
-        "locations": p.follow.locations.iter().map(|&q| xyz(q, y)).collect::<Vec<_>>(),
+        "locations": p.follow.locations,
         "forward_steps": forward_steps,
     })
 }
@@ -146,8 +140,7 @@ pub(crate) fn write_annotations(
         Dataset::Rxr => json!({"episodes": episodes}),
     };
     output::write_json_gz(&layout.episodes(&opts.split), &root)?;
-    let gt: serde_json::Map<String, Value> =
-        planned.iter().map(|(n, p)| (n.to_string(), gt_json(p, ctxs[p.scene].scene.floor_y))).collect();
+    let gt: serde_json::Map<String, Value> = planned.iter().map(|(n, p)| (n.to_string(), gt_json(p))).collect();
     output::write_json_gz(&layout.gt(&opts.split), &Value::Object(gt))?;
     let sub: Vec<Value> = planned
         .iter()

@@ -2,7 +2,8 @@
 //! that depend only on the options (not on episode planning), so that two renderers can be
 //! compared on the same frames.
 //!
-//! Poses: scene `s` of the procedural generator (as [`crate::write_synthetic_bundle`] makes it),
+//! Poses: scene `s` of the procedural generator (one floor, as [`crate::write_synthetic_bundle`]
+//! makes it),
 //! frame `k` stands on a walkable cell drawn by a stream keyed (seed, s, k), facing a drawn yaw.
 
 use std::time::Instant;
@@ -33,7 +34,7 @@ pub fn render_benchmark(opts: &SynthOptions, frames: usize) -> Result<RenderBenc
     let mut scenes = Vec::with_capacity(opts.scenes);
     for s in 0..opts.scenes {
         let name = format!("synth_{s:03}");
-        let scene = floorplan::generate(&name, opts.seed, s as u64, meta.agent.radius_m, meta.agent.height_m, opts.room_scale)
+        let scene = floorplan::generate(&name, opts.seed, s as u64, meta.agent.radius_m, meta.agent.height_m, opts.room_scale, 1)
             .map_err(|_| SynthError::TooManyObjects { scene: name.clone() })?;
         scenes.push(PreparedScene::new(scene, &meta));
     }
@@ -41,13 +42,12 @@ pub fn render_benchmark(opts: &SynthOptions, frames: usize) -> Result<RenderBenc
     for k in 0..frames {
         let s = k % scenes.len().max(1);
         let ctx = &scenes[s];
-        let cells: Vec<usize> = (0..ctx.walkable.len()).filter(|&c| ctx.walkable[c]).collect();
+        let nodes: Vec<usize> = (0..ctx.walk.walkable.len()).filter(|&c| ctx.walk.walkable[c]).collect();
         let mut rng = KeyedRng::new(opts.seed, s as u64, k as u64, Purpose::Bench);
-        let Some(&cell) = rng.pick(&cells) else { continue };
-        let (i, j) = ctx.scene.grid.ij(cell);
-        let c = ctx.scene.grid.centre(i, j);
+        let Some(&node) = rng.pick(&nodes) else { continue };
+        let c = ctx.walk.centre(node);
         let yaw = rng.range_f64(-std::f64::consts::PI, std::f64::consts::PI);
-        poses.push((s, Pose { position: [c[0], ctx.scene.floor_y, c[1]], yaw_rad: yaw }));
+        poses.push((s, Pose { position: [c[0], ctx.walk.surface_y(node, c[0], c[1]), c[1]], yaw_rad: yaw }));
     }
     let mut pose_digest = key_of_str("");
     for (_, p) in &poses {
@@ -59,7 +59,7 @@ pub fn render_benchmark(opts: &SynthOptions, frames: usize) -> Result<RenderBenc
     // Wall time is only reported, never written into a bundle.
     let started = Instant::now();
     for (s, pose) in &poses {
-        let frame = render::render(&scenes[*s].scene, pose, &cam);
+        let frame = render::render(&scenes[*s].render, pose, &cam);
         for (&d, &id) in frame.depth_mm.iter().zip(&frame.semantic) {
             image_digest = fnv_u64(image_digest, u64::from(d) << 16 | u64::from(id));
         }

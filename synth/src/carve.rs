@@ -127,7 +127,7 @@ pub(crate) fn carve(name: &str, floor_y: f64, input: &CarveInput, seed: u64, age
     let mut region_ids = Vec::with_capacity(seeds.len());
     for _ in &seeds {
         let category = names_rng.pick(&names).copied().unwrap_or("hallway");
-        region_ids.push(scene.add_region(category)?);
+        region_ids.push(scene.add_region(category, 0)?);
     }
     assign_regions(&mut scene, &free, &seeds, &region_ids);
     build_outer_walls(&mut scene, &free);
@@ -137,11 +137,11 @@ pub(crate) fn carve(name: &str, floor_y: f64, input: &CarveInput, seed: u64, age
 }
 
 fn assign_regions(scene: &mut Scene, free: &[bool], seeds: &[[f64; 2]], region_ids: &[u16]) {
-    for j in 0..scene.grid.nz {
-        for i in 0..scene.grid.nx {
-            if free[scene.grid.idx(i, j)] {
-                let c = scene.grid.centre(i, j);
-                scene.grid.cell_mut(i, j).region = region_ids[nearest_seed(c, seeds)];
+    for j in 0..scene.grid(0).nz {
+        for i in 0..scene.grid(0).nx {
+            if free[scene.grid(0).idx(i, j)] {
+                let c = scene.grid(0).centre(i, j);
+                scene.grid_mut(0).cell_mut(i, j).region = region_ids[nearest_seed(c, seeds)];
             }
         }
     }
@@ -150,14 +150,14 @@ fn assign_regions(scene: &mut Scene, free: &[bool], seeds: &[[f64; 2]], region_i
 /// Non-free cells within `OUTER_WALL_CELLS` of free space become wall of the first free
 /// cell (row-major) that reaches them.
 fn build_outer_walls(scene: &mut Scene, free: &[bool]) {
-    let (nx, nz) = (scene.grid.nx as isize, scene.grid.nz as isize);
+    let (nx, nz) = (scene.grid(0).nx as isize, scene.grid(0).nz as isize);
     for j in 0..nz {
         for i in 0..nx {
             let k = (j * nx + i) as usize;
             if !free[k] {
                 continue;
             }
-            let region = scene.grid.cells[k].region;
+            let region = scene.grid(0).cells[k].region;
             for dj in -OUTER_WALL_CELLS..=OUTER_WALL_CELLS {
                 for di in -OUTER_WALL_CELLS..=OUTER_WALL_CELLS {
                     let (a, b) = (i + di, j + dj);
@@ -165,9 +165,9 @@ fn build_outer_walls(scene: &mut Scene, free: &[bool]) {
                         continue;
                     }
                     let n = (b * nx + a) as usize;
-                    if !free[n] && scene.grid.cells[n].region == 0 {
-                        scene.grid.cells[n].region = region;
-                        scene.set_wall(a as usize, b as usize, 0.0);
+                    if !free[n] && scene.grid(0).cells[n].region == 0 {
+                        scene.grid_mut(0).cells[n].region = region;
+                        scene.set_wall(0, a as usize, b as usize, 0.0);
                     }
                 }
             }
@@ -178,7 +178,7 @@ fn build_outer_walls(scene: &mut Scene, free: &[bool]) {
 /// Walls between rooms: a free cell outside the corridor next to a free cell of another room
 /// becomes its room's wall (both sides do, so the wall is two cells thick).
 fn build_region_walls(scene: &mut Scene, free: &[bool], corridor: &[bool]) {
-    let g = &scene.grid;
+    let g = scene.grid(0);
     let mut walls = Vec::new();
     for j in 0..g.nz {
         for i in 0..g.nx {
@@ -200,7 +200,7 @@ fn build_region_walls(scene: &mut Scene, free: &[bool], corridor: &[bool]) {
         }
     }
     for (i, j) in walls {
-        scene.set_wall(i, j, 0.0);
+        scene.set_wall(0, i, j, 0.0);
     }
 }
 
@@ -214,7 +214,7 @@ fn furnish(
     scan_key: u64,
     agent_height_m: f64,
 ) -> Result<(), IdsExhausted> {
-    let g = scene.grid.clone();
+    let g = scene.grid(0).clone();
     let mut keep_out = corridor.to_vec();
     for j in 0..g.nz {
         for i in 0..g.nx {
@@ -230,7 +230,7 @@ fn furnish(
         let mut rng = KeyedRng::new(seed, scan_key, k as u64, Purpose::CarveFurniture);
         let cells: Vec<(usize, usize)> = rect.cells().filter(|&(i, j)| g.cell(i, j).region == region).collect();
         let category = scene.region(region).map(|r| r.category.clone()).unwrap_or_default();
-        let area = RoomArea { region, allowed: &allowed, free_anchors: &cells };
+        let area = RoomArea { level: 0, region, allowed: &allowed, free_anchors: &cells };
         // The corridor is kept out, so no item can block the path: accept every item.
         furnish::furnish_room(scene, &category, &cells, &area, &mut rng, &mut |_| true, agent_height_m)?;
     }
@@ -268,7 +268,7 @@ pub(crate) fn distance_to_paths(input: &CarveInput, p: [f64; 2]) -> f64 {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::walk;
+    use crate::walk::Walk;
 
     #[test]
     fn carved_paths_stay_walkable_and_rooms_are_furnished() {
@@ -276,25 +276,25 @@ mod tests {
         let refs = vec![line[0], line[10], line[20], line[29]];
         let input = CarveInput { polylines: vec![line.clone(), refs.clone()], points: line.clone(), ref_points: refs };
         let scene = carve("scanA", 0.17, &input, 3, 1.5).unwrap();
-        let walkable = walk::walkable_mask(&scene.grid, 0.18, 1.5);
+        let walk = Walk::new(&scene, 0.18, 1.5);
         for p in &line {
-            let k = scene.grid.idx_at(p[0], p[1]).unwrap();
-            assert!(walkable[k], "{p:?}");
-            assert_ne!(scene.grid.cells[k].region, 0);
+            let k = scene.grid(0).idx_at(p[0], p[1]).unwrap();
+            assert!(walk.walkable[k], "{p:?}");
+            assert_ne!(scene.grid(0).cells[k].region, 0);
         }
         assert!(scene.regions.len() >= 2);
         let furniture = scene.objects.iter().filter(|o| o.kind == crate::scene::ObjectKind::Furniture).count();
         assert!(furniture >= 3, "{furniture}");
         // No solid lies within the corridor.
-        for j in 0..scene.grid.nz {
-            for i in 0..scene.grid.nx {
-                if scene.grid.cell(i, j).solid != 0 {
-                    assert!(distance_to_paths(&input, scene.grid.centre(i, j)) > 0.55);
+        for j in 0..scene.grid(0).nz {
+            for i in 0..scene.grid(0).nx {
+                if scene.grid(0).cell(i, j).solid != 0 {
+                    assert!(distance_to_paths(&input, scene.grid(0).centre(i, j)) > 0.55);
                 }
             }
         }
         scene.semantics().validate().unwrap();
         let again = carve("scanA", 0.17, &input, 3, 1.5).unwrap();
-        assert_eq!(again.grid.cells, scene.grid.cells);
+        assert_eq!(again.grid(0).cells, scene.grid(0).cells);
     }
 }

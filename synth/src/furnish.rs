@@ -153,6 +153,7 @@ const SIDES: [(isize, isize); 4] = [(0, -1), (0, 1), (-1, 0), (1, 0)];
 
 /// Where one room may receive furniture.
 pub(crate) struct RoomArea<'a> {
+    pub level: usize,
     pub region: u16,
     /// Whether a cell of this room's free floor may hold an item (false in keep-out zones);
     /// the floor's region and emptiness are checked separately.
@@ -162,16 +163,18 @@ pub(crate) struct RoomArea<'a> {
 }
 
 fn cells_m(scene: &Scene, m: f64) -> usize {
-    ((m / scene.grid.cell_m).round() as usize).max(1)
+    ((m / scene.geometry().cell_m).round() as usize).max(1)
 }
 
-/// Whether cell (i, j) + (di, dj) is a full-height wall (so something can stand or hang there).
-fn wall_at(scene: &Scene, i: usize, j: usize, (di, dj): (isize, isize)) -> bool {
+/// Whether cell (i, j) + (di, dj) of `level` is a full-height wall (so something can stand or
+/// hang there).
+fn wall_at(scene: &Scene, level: usize, i: usize, j: usize, (di, dj): (isize, isize)) -> bool {
+    let g = scene.grid(level);
     let (a, b) = (i as isize + di, j as isize + dj);
-    if a < 0 || b < 0 || a as usize >= scene.grid.nx || b as usize >= scene.grid.nz {
+    if a < 0 || b < 0 || a as usize >= g.nx || b as usize >= g.nz {
         return false;
     }
-    let c = scene.grid.cell(a as usize, b as usize);
+    let c = g.cell(a as usize, b as usize);
     c.is_full_height(scene.ceiling_m) && scene.object(c.solid).is_some_and(|o| o.category == "wall")
 }
 
@@ -187,25 +190,25 @@ fn wall_rect(i: usize, j: usize, side: usize, along: usize, across: usize) -> Op
 }
 
 /// Whether the whole back of `rect` (the row or column beyond it on `side`) is wall.
-fn backed_by_wall(scene: &Scene, rect: &CellRect, side: usize) -> bool {
+fn backed_by_wall(scene: &Scene, level: usize, rect: &CellRect, side: usize) -> bool {
     let d = SIDES[side];
     match side {
-        0 => (rect.i0..rect.i1).all(|i| wall_at(scene, i, rect.j0, d)),
-        1 => (rect.i0..rect.i1).all(|i| wall_at(scene, i, rect.j1 - 1, d)),
-        2 => (rect.j0..rect.j1).all(|j| wall_at(scene, rect.i0, j, d)),
-        _ => (rect.j0..rect.j1).all(|j| wall_at(scene, rect.i1 - 1, j, d)),
+        0 => (rect.i0..rect.i1).all(|i| wall_at(scene, level, i, rect.j0, d)),
+        1 => (rect.i0..rect.i1).all(|i| wall_at(scene, level, i, rect.j1 - 1, d)),
+        2 => (rect.j0..rect.j1).all(|j| wall_at(scene, level, rect.i0, j, d)),
+        _ => (rect.j0..rect.j1).all(|j| wall_at(scene, level, rect.i1 - 1, j, d)),
     }
 }
 
 /// Whether cell (i, j) is empty floor of the area's room outside its keep-out zones.
 fn open_floor(scene: &Scene, i: usize, j: usize, area: &RoomArea) -> bool {
-    let c = scene.grid.cell(i, j);
-    c.region == area.region && c.solid == 0 && (area.allowed)(i, j)
+    let c = scene.grid(area.level).cell(i, j);
+    c.region == area.region && c.solid == 0 && c.has_floor() && c.floor_obj == 0 && (area.allowed)(i, j)
 }
 
 fn fits(scene: &Scene, rect: &CellRect, area: &RoomArea) -> bool {
-    rect.i1 <= scene.grid.nx
-        && rect.j1 <= scene.grid.nz
+    rect.i1 <= scene.geometry().nx
+        && rect.j1 <= scene.geometry().nz
         && rect.width() > 0
         && rect.depth() > 0
         && rect.cells().all(|(i, j)| open_floor(scene, i, j, area))
@@ -220,7 +223,7 @@ pub(crate) fn wall_anchors(scene: &Scene, cells: &[(usize, usize)], area: &RoomA
             continue;
         }
         for (side, &d) in SIDES.iter().enumerate() {
-            if wall_at(scene, i, j, d) {
+            if wall_at(scene, area.level, i, j, d) {
                 out.push((i, j, side));
             }
         }
@@ -244,7 +247,7 @@ fn candidate(
         Placement::Wall | Placement::Hung { .. } => {
             let &(i, j, side) = rng.pick(walls)?;
             let rect = wall_rect(i, j, side, along, across)?;
-            if !fits(scene, &rect, area) || !backed_by_wall(scene, &rect, side) {
+            if !fits(scene, &rect, area) || !backed_by_wall(scene, area.level, &rect, side) {
                 return None;
             }
             let extent = match spec.placement {
@@ -307,10 +310,10 @@ pub(crate) fn furnish_room(
                 let Some((rect, extent)) = candidate(scene, spec, rng, area, &walls, table) else {
                     continue;
                 };
-                scene.add_furniture(spec.category, area.region, rect, extent)?;
+                scene.add_furniture(area.level, spec.category, area.region, rect, extent)?;
                 let blocking = extent[0] < agent_height_m;
                 if blocking && !accept(scene) {
-                    scene.remove_last_furniture(rect);
+                    scene.remove_last_furniture(area.level, rect);
                     continue;
                 }
                 if spec.category == "table" {

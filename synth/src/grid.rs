@@ -1,10 +1,14 @@
-//! The 2.5D labelled occupancy grid every synthetic scene is made of.
+//! The labelled grid of one level (storey) of a synthetic scene.
 //!
 //! Cell (i, j) covers world X in [origin_x + i·cell_m, origin_x + (i+1)·cell_m) and world Z in
-//! [origin_z + j·cell_m, origin_z + (j+1)·cell_m). Each cell has a floor region (0 = outside the
-//! building) and at most one solid: an object id with a vertical extent [bottom_m, top_m] in
-//! metres above the scene floor. Walls span floor to ceiling, furniture stands on the floor,
-//! wall-hung things (pictures, mirrors, a door lintel) float at a height.
+//! [origin_z + j·cell_m, origin_z + (j+1)·cell_m); every level of a scene has the same grid
+//! geometry. Each cell has a floor region (0 = outside the building), a floor (unless it is
+//! `open`: a stairwell opening onto the level below), the heights of its walking surface
+//! (`floor_m`, smooth over stairs) and of its visible floor (`tread_m`, the stair treads), its
+//! ceiling (the level's, raised by `raise_m` over carved ramps) and at most one solid: an object
+//! id with a vertical extent [bottom_m, top_m]. All heights are metres above the level's floor.
+//! Walls span floor to ceiling, furniture stands on the floor, wall-hung things (pictures,
+//! mirrors, a door lintel) float at a height.
 
 /// One grid cell.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -15,18 +19,27 @@ pub(crate) struct Cell {
     pub solid: u16,
     pub bottom_m: f32,
     pub top_m: f32,
+    /// No floor: the cell opens onto the level below (a stairwell).
+    pub open: bool,
+    /// Height of the walking surface (the navmesh) at the cell centre.
+    pub floor_m: f32,
+    /// Height of the visible floor (a stair tread; equal to `floor_m` on flat floor).
+    pub tread_m: f32,
+    /// How much higher than the level's ceiling this cell's ceiling is.
+    pub raise_m: f32,
+    /// The object whose top the floor is (a staircase); 0 = the region's floor object.
+    pub floor_obj: u16,
 }
 
 impl Cell {
-    /// Whether the cell stops an agent of `agent_height_m`: no floor, or a solid starting
-    /// below the agent's top.
-    pub(crate) fn blocks(&self, agent_height_m: f64) -> bool {
-        self.region == 0 || (self.solid != 0 && f64::from(self.bottom_m) < agent_height_m)
-    }
-
     /// Whether the cell's solid spans floor to ceiling (compared in f32, the cells' precision).
     pub(crate) fn is_full_height(&self, ceiling_m: f64) -> bool {
         self.solid != 0 && self.bottom_m <= 0.0 && self.top_m >= ceiling_m as f32
+    }
+
+    /// Whether the cell has a floor to stand on.
+    pub(crate) fn has_floor(&self) -> bool {
+        self.region != 0 && !self.open
     }
 }
 

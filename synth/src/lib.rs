@@ -8,8 +8,10 @@
 //!   byte-for-byte) replayed through synthetic scenes carved around their ground-truth paths.
 //!
 //! # Conventions
-//! - World frame: Habitat, +Y up, metres. Procedural scenes have their floor at y = 0;
-//!   real-episode scenes at the episode's floor height. Grid x/z are world X/Z.
+//! - World frame: Habitat, +Y up, metres. Procedural scenes have their (lower) floor at y = 0,
+//!   a second floor 2.8 m above; real-episode scenes have floors at the heights of their
+//!   episodes' ground truth. Grid x/z are world X/Z. Poses stand on the walking surface (the
+//!   navmesh), so their Y follows floors and stairs.
 //! - Yaw about +Y; the agent faces (-sin yaw, 0, -cos yaw) and its right is
 //!   (cos yaw, 0, -sin yaw). Rotations are (x, y, z, w) = (0, sin(yaw/2), 0, cos(yaw/2)) and
 //!   yaw = 2·atan2(q_y, q_w). TURN_LEFT (2) adds the turn angle (15°, RxR 30°), TURN_RIGHT (3)
@@ -42,6 +44,7 @@ pub use cofls_bundle::meta::Dataset;
 
 mod annotations;
 mod bench;
+mod bvh;
 mod carve;
 mod error;
 mod floorplan;
@@ -49,6 +52,7 @@ mod follower;
 mod furnish;
 mod grid;
 mod language;
+mod mesh;
 mod output;
 mod palette;
 mod path;
@@ -82,12 +86,25 @@ pub struct SynthOptions {
     /// Scale of room sizes (1 = 3-4.8 m rooms; 2 gives open, mostly visible floor, e.g. for
     /// benchmarks).
     pub room_scale: f64,
+    /// How many scenes (the last ones) have two floors joined by a stair; every other episode
+    /// of such a scene climbs it.
+    pub multi_floor_scenes: usize,
 }
 
 impl Default for SynthOptions {
-    /// Small: 3 scenes x 6 episodes of 40-80 frames, about 1000 frames in all.
+    /// Small: 3 scenes (the last with two floors) x 6 episodes of 40-80 frames, about 1000
+    /// frames in all.
     fn default() -> Self {
-        Self { scenes: 3, episodes: 18, seed: 0, split: "train".to_string(), dataset: Dataset::R2r, image_size: 224, room_scale: 1.0 }
+        Self {
+            scenes: 3,
+            episodes: 18,
+            seed: 0,
+            split: "train".to_string(),
+            dataset: Dataset::R2r,
+            image_size: 224,
+            room_scale: 1.0,
+            multi_floor_scenes: 1,
+        }
     }
 }
 

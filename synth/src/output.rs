@@ -17,9 +17,8 @@ use serde_json::{json, Value};
 
 use crate::error::SynthError;
 use crate::pose::Pose;
-use crate::render::{self, Camera};
-use crate::scene::Scene;
-use crate::walk;
+use crate::prepared::PreparedScene;
+use crate::render::{self, Camera, RenderScene};
 use crate::SynthReport;
 
 /// Top-level entries of a bundle written by this crate.
@@ -87,8 +86,9 @@ pub(crate) fn write_meta(layout: &BundleLayout, meta: &BundleMeta) -> Result<(),
 }
 
 /// `navmesh.obj` (as an unshared soup, like Habitat's export) and `semantic.json`.
-pub(crate) fn write_scene(layout: &BundleLayout, scene: &Scene, walkable: &[bool]) -> Result<(), SynthError> {
-    let mesh = walk::navmesh(&scene.grid, walkable, scene.floor_y);
+pub(crate) fn write_scene(layout: &BundleLayout, ctx: &PreparedScene) -> Result<(), SynthError> {
+    let scene = &ctx.scene;
+    let mesh = ctx.walk.navmesh();
     let path = layout.navmesh(&scene.name);
     let mut obj = Vec::new();
     mesh.write_obj(&mut obj, true).map_err(|e| SynthError::io("format the navmesh", &path, e))?;
@@ -101,7 +101,7 @@ pub(crate) fn write_replay(
     layout: &BundleLayout,
     split: &str,
     episode_id: &str,
-    scene: &Scene,
+    scene: &RenderScene,
     poses: &[Pose],
     actions: &[u8],
     cam: &Camera,

@@ -5,7 +5,7 @@
 //! used is `/work/shared/fixtures/real/mp3d/mpcat40.tsv`), hex column, copied as constants.
 
 /// (mpcat40 name, colour) for every category a synthetic scene can contain.
-const MPCAT40_COLOURS: [(&str, u32); 28] = [
+const MPCAT40_COLOURS: [(&str, u32); 29] = [
     ("wall", 0xaec7e8),
     ("floor", 0x708090),
     ("chair", 0x98df8a),
@@ -34,6 +34,7 @@ const MPCAT40_COLOURS: [(&str, u32); 28] = [
     ("shelving", 0xc49c94),
     ("seating", 0xffbb78),
     ("appliances", 0xe7cb94),
+    ("stairs", 0x9edae5),
 ];
 
 /// The object categories downstream instruction expansion may name (SPEC section 5, stage 2).
@@ -42,6 +43,9 @@ pub use cofls_schemas::OBJECT_ALLOW_LIST as ALLOWED_OBJECT_CATEGORIES;
 /// Matterport3D region names synthetic rooms get (some with "/" alternatives on purpose).
 pub const ROOM_NAMES: [&str; 8] =
     ["bedroom", "bathroom", "kitchen", "living room", "dining room", "office", "family room/lounge", "utility room/toolroom"];
+
+/// The Matterport3D region name of a staircase's room.
+pub const STAIRS_REGION: &str = "stairs";
 
 /// Region names for the connecting space of a procedural floor plan.
 pub const CONNECTOR_NAMES: [&str; 2] = ["hallway", "entryway/foyer/lobby"];

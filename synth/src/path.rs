@@ -1,25 +1,18 @@
-//! Shortest paths on the walkable grid: Dijkstra (8-connected, no corner cutting, a cost that
-//! keeps paths away from walls), path extraction, line-of-sight smoothing (string pulling) and
-//! arc-length resampling of polylines.
+//! Shortest paths over the walking nodes of every level: Dijkstra (8-connected along
+//! continuing surfaces, no corner cutting, a cost that keeps paths away from walls), path
+//! extraction, line-of-sight smoothing (string pulling along the surfaces) and arc-length
+//! resampling of polylines.
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use crate::grid::Grid;
-use crate::walk;
+use crate::walk::Walk;
 
 /// Clearance below which a cell costs more to cross, so paths keep to the middle of passages.
 const COMFORT_M: f64 = 0.5;
 /// Clearance a smoothed segment must keep (the agent radius is 0.18 m).
 pub(crate) const SMOOTH_CLEARANCE_M: f32 = 0.28;
 pub(crate) const NO_PRED: u32 = u32::MAX;
-
-/// The walkable grid with what path finding needs.
-pub(crate) struct NavGrid<'a> {
-    pub grid: &'a Grid,
-    pub walkable: &'a [bool],
-    pub clearance_m: &'a [f32],
-}
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Entry {
@@ -42,17 +35,17 @@ impl PartialOrd for Entry {
     }
 }
 
-/// Cost-weighted distances (metres times a wall-proximity factor >= 1) from `start` to every
-/// walkable cell, and the predecessor tree.
-pub(crate) fn dijkstra(nav: &NavGrid, start: usize) -> (Vec<f64>, Vec<u32>) {
-    let g = nav.grid;
-    let n = g.len();
+/// Cost-weighted distances (horizontal metres times a wall-proximity factor >= 1) from node
+/// `start` to every walkable node, and the predecessor tree.
+pub(crate) fn dijkstra(walk: &Walk, start: usize) -> (Vec<f64>, Vec<u32>) {
+    let g = &walk.grid;
+    let n = walk.walkable.len();
     let mut dist = vec![f64::INFINITY; n];
     let mut pred = vec![NO_PRED; n];
-    if !nav.walkable[start] {
+    if !walk.walkable[start] {
         return (dist, pred);
     }
-    let penalty = |k: usize| 1.0 + 4.0 * (COMFORT_M - f64::from(nav.clearance_m[k])).max(0.0) / COMFORT_M;
+    let penalty = |k: usize| 1.0 + 4.0 * (COMFORT_M - f64::from(walk.clearance_m[k])).max(0.0) / COMFORT_M;
     let mut heap = BinaryHeap::new();
     dist[start] = 0.0;
     heap.push(Entry { cost: 0.0, idx: start });
@@ -60,15 +53,12 @@ pub(crate) fn dijkstra(nav: &NavGrid, start: usize) -> (Vec<f64>, Vec<u32>) {
         if cost > dist[idx] {
             continue;
         }
-        let (i, j) = g.ij(idx);
+        let (i, j) = g.ij(walk.cell_of(idx));
         for (a, b) in g.neighbours8(i, j) {
-            let k = g.idx(a, b);
-            if !nav.walkable[k] {
-                continue;
-            }
+            let Some(k) = walk.continue_to(idx, g.idx(a, b)) else { continue };
             let diagonal = a != i && b != j;
             // No corner cutting: a diagonal step needs both orthogonal neighbours walkable.
-            if diagonal && !(nav.walkable[g.idx(a, j)] && nav.walkable[g.idx(i, b)]) {
+            if diagonal && !(walk.continue_to(idx, g.idx(a, j)).is_some() && walk.continue_to(idx, g.idx(i, b)).is_some()) {
                 continue;
             }
             let step = if diagonal { std::f64::consts::SQRT_2 } else { 1.0 } * g.cell_m;
@@ -83,48 +73,55 @@ pub(crate) fn dijkstra(nav: &NavGrid, start: usize) -> (Vec<f64>, Vec<u32>) {
     (dist, pred)
 }
 
-/// Cells from the tree's root to `goal`, inclusive (empty if unreachable).
+/// Nodes from the tree's root to `goal`, inclusive (empty if unreachable).
 pub(crate) fn extract(pred: &[u32], dist: &[f64], goal: usize) -> Vec<usize> {
     if !dist[goal].is_finite() {
         return Vec::new();
     }
-    let mut cells = vec![goal];
+    let mut nodes = vec![goal];
     let mut k = goal;
     while pred[k] != NO_PRED {
         k = pred[k] as usize;
-        cells.push(k);
+        nodes.push(k);
     }
-    cells.reverse();
-    cells
+    nodes.reverse();
+    nodes
 }
 
-/// String pulling: from each anchor, the farthest later cell still in clear line of sight
-/// (walkable with comfortable clearance) becomes the next waypoint. Consecutive cells are
-/// always accepted, so the result exists whenever the cell path does.
-pub(crate) fn smooth(nav: &NavGrid, cells: &[usize]) -> Vec<[f64; 2]> {
-    let g = nav.grid;
-    let centre = |k: usize| {
-        let (i, j) = g.ij(k);
-        g.centre(i, j)
+/// A smoothed path: waypoints (world XZ) and the node of each.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Route {
+    pub points: Vec<[f64; 2]>,
+    pub nodes: Vec<usize>,
+}
+
+/// String pulling: from each anchor, the farthest later node still in clear line of sight
+/// (reached along the surfaces through walkable nodes with comfortable clearance) becomes the
+/// next waypoint. Consecutive nodes are always accepted, so the result exists whenever the node
+/// path does.
+pub(crate) fn smooth(walk: &Walk, nodes: &[usize]) -> Route {
+    let clear = |k: usize| walk.walkable[k] && walk.clearance_m[k] >= SMOOTH_CLEARANCE_M;
+    let Some(&first) = nodes.first() else {
+        return Route { points: Vec::new(), nodes: Vec::new() };
     };
-    let clear = |k: usize| nav.walkable[k] && nav.clearance_m[k] >= SMOOTH_CLEARANCE_M;
-    let Some(&first) = cells.first() else {
-        return Vec::new();
-    };
-    let mut out = vec![centre(first)];
+    let mut out = Route { points: vec![walk.centre(first)], nodes: vec![first] };
     let mut anchor = 0;
     let mut j = 1;
-    while j < cells.len() {
-        let ok = j == anchor + 1 || walk::segment_clear(g, centre(cells[anchor]), centre(cells[j]), clear);
+    while j < nodes.len() {
+        let (a, b) = (nodes[anchor], nodes[j]);
+        let ok = j == anchor + 1 || walk.walk_segment(a, walk.centre(a), walk.centre(b), clear) == Some(b);
         if ok {
             j += 1;
             continue;
         }
         anchor = j - 1;
-        out.push(centre(cells[anchor]));
+        out.points.push(walk.centre(nodes[anchor]));
+        out.nodes.push(nodes[anchor]);
     }
-    if cells.len() > 1 {
-        out.push(centre(cells[cells.len() - 1]));
+    if nodes.len() > 1 {
+        let last = nodes[nodes.len() - 1];
+        out.points.push(walk.centre(last));
+        out.nodes.push(last);
     }
     out
 }
@@ -193,45 +190,51 @@ pub(crate) fn resample(points: &[[f64; 2]], n: usize) -> Vec<[f64; 2]> {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::grid::Cell;
+    use crate::grid::Grid;
+    use crate::scene::Scene;
 
     /// Two rooms joined by a gap in a wall at x in [1.0, 1.05].
-    fn two_rooms() -> Grid {
-        let mut g = Grid::new(60, 40, 0.0, 0.0, 0.05);
+    fn two_rooms() -> Scene {
+        let mut s = Scene::new("t", Grid::new(60, 40, 0.0, 0.0, 0.05), 0.0);
+        let r = s.add_region("office", 0).unwrap();
         for j in 0..40 {
             for i in 0..60 {
+                s.grid_mut(0).cell_mut(i, j).region = r;
                 let outer = i < 2 || j < 2 || i >= 58 || j >= 38;
                 let divider = i == 20 && !(8..=20).contains(&j);
-                g.cells[j * 60 + i] = Cell { region: 1, solid: u16::from(outer || divider), bottom_m: 0.0, top_m: 2.6 };
+                if outer || divider {
+                    s.set_wall(0, i, j, 0.0);
+                }
             }
         }
-        g
+        s
     }
 
     #[test]
     fn shortest_path_goes_through_the_gap_and_smooths_to_few_waypoints() {
-        let g = two_rooms();
-        let walkable = walk::walkable_mask(&g, 0.18, 1.5);
-        let clearance = walk::clearance_m(&g, 1.5);
-        let nav = NavGrid { grid: &g, walkable: &walkable, clearance_m: &clearance };
+        let s = two_rooms();
+        let walk = Walk::new(&s, 0.18, 1.5);
+        let g = s.grid(0);
         let (start, goal) = (g.idx(10, 30), g.idx(45, 30));
-        let (dist, pred) = dijkstra(&nav, start);
+        let (dist, pred) = dijkstra(&walk, start);
         let cells = extract(&pred, &dist, goal);
         assert_eq!(cells.first(), Some(&start));
         assert_eq!(cells.last(), Some(&goal));
-        assert!(cells.iter().all(|&k| walkable[k]));
+        assert!(cells.iter().all(|&k| walk.walkable[k]));
         assert!(cells.iter().any(|&k| g.ij(k).0 == 20 && (8..=20).contains(&g.ij(k).1)));
-        let pts = smooth(&nav, &cells);
+        let route = smooth(&walk, &cells);
+        let pts = &route.points;
+        assert_eq!(route.nodes.len(), pts.len());
         assert!(pts.len() >= 3 && pts.len() < 8, "{pts:?}");
-        for w in pts.windows(2) {
-            assert!(walk::segment_clear(&g, w[0], w[1], |k| walkable[k]));
+        for (w, n) in pts.windows(2).zip(route.nodes.windows(2)) {
+            assert_eq!(walk.walk_segment(n[0], w[0], w[1], |k| walk.walkable[k]), Some(n[1]));
         }
-        let len = polyline_length(&pts);
+        let len = polyline_length(pts);
         assert!(len > dist2(pts[0], pts[pts.len() - 1]) + 0.3 && len < 3.2, "{len}");
-        let rs = resample(&pts, 4);
+        let rs = resample(pts, 4);
         assert_eq!(rs[0], pts[0]);
         assert_eq!(rs[3], pts[pts.len() - 1]);
-        let s = project(&pts, rs[1], 0.0, len);
+        let s = project(pts, rs[1], 0.0, len);
         assert!((s - len / 3.0).abs() < 1e-6);
     }
 }

@@ -1,26 +1,26 @@
 //! What both bundle writers share: the bundle metadata they write and a scene prepared for
-//! planning and rendering (walkable mask, clearance, furniture positions).
+//! planning and rendering (walking nodes, furniture positions, the mesh in its BVH).
 
 use cofls_bundle::meta::{BundleMeta, Dataset, Source};
 
 use crate::error::SynthError;
-use crate::path::NavGrid;
+use crate::render::RenderScene;
 use crate::scene::{ObjectKind, Scene};
-use crate::walk;
+use crate::walk::Walk;
 
 /// A scene with what planning and rendering need.
 pub(crate) struct PreparedScene {
     pub scene: Scene,
-    pub walkable: Vec<bool>,
-    pub clearance_m: Vec<f32>,
+    pub walk: Walk,
+    pub render: RenderScene,
     /// Allow-list furniture: (category, region name, centre XZ).
     pub furniture: Vec<(String, String, [f64; 2])>,
 }
 
 impl PreparedScene {
     pub(crate) fn new(scene: Scene, meta: &BundleMeta) -> Self {
-        let walkable = walk::walkable_mask(&scene.grid, meta.agent.radius_m, meta.agent.height_m);
-        let clearance_m = walk::clearance_m(&scene.grid, meta.agent.height_m);
+        let walk = Walk::new(&scene, meta.agent.radius_m, meta.agent.height_m);
+        let render = RenderScene::new(&scene);
         let sem = scene.semantics();
         let furniture = scene
             .objects
@@ -32,15 +32,13 @@ impl PreparedScene {
                 (o.category.clone(), region, [s.aabb.center[0], s.aabb.center[2]])
             })
             .collect();
-        Self { scene, walkable, clearance_m, furniture }
+        Self { scene, walk, render, furniture }
     }
 
-    pub(crate) fn nav(&self) -> NavGrid<'_> {
-        NavGrid { grid: &self.scene.grid, walkable: &self.walkable, clearance_m: &self.clearance_m }
-    }
-
-    pub(crate) fn walkable_at(&self, x: f64, z: f64) -> bool {
-        self.scene.grid.idx_at(x, z).is_some_and(|k| self.walkable[k])
+    /// Region of a node's cell on its level.
+    pub(crate) fn region_of(&self, node: usize) -> u16 {
+        let level = self.walk.level_of(node);
+        self.scene.grid(level).cells[self.walk.cell_of(node)].region
     }
 }
 

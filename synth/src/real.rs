@@ -253,7 +253,7 @@ fn on_navmesh<'a>(
         let Some(scene) = scans.iter().position(|x| x == &s.scan).map(|k| &scenes[k]) else {
             continue;
         };
-        if s.poses.iter().all(|p| scene.walkable_at(p.position[0], p.position[2])) {
+        if s.poses.iter().all(|p| scene.walk.locate(p.position[0], p.position[1], p.position[2], MAX_HEIGHT_SPAN_M).is_some()) {
             out.push((s, scene));
         } else {
             unserved.push((s.id.clone(), "a GT location is not walkable in the carved scene".into()));
@@ -296,12 +296,12 @@ pub(crate) fn write(out_dir: &Path, opts: &FromEpisodesOptions) -> Result<SynthR
     let (scans, ctxs) = carve_scans(&served, opts.seed, &meta)?;
     let replayed = on_navmesh(&served, &scans, &ctxs, &mut unserved);
     for ctx in &ctxs {
-        output::write_scene(&layout, &ctx.scene, &ctx.walkable)?;
+        output::write_scene(&layout, ctx)?;
     }
     let cam = Camera::from_meta(&meta);
     let frames: Vec<usize> = replayed
         .par_iter()
-        .map(|&(s, ctx)| output::write_replay(&layout, &opts.split, &s.id, &ctx.scene, &s.poses, &s.actions, &cam))
+        .map(|&(s, ctx)| output::write_replay(&layout, &opts.split, &s.id, &ctx.render, &s.poses, &s.actions, &cam))
         .collect::<Result<_, _>>()?;
     let report =
         SynthReport { episodes_written: replayed.len(), frames_written: frames.iter().sum(), scenes_written: ctxs.len(), unserved };

@@ -1,16 +1,20 @@
-//! A synthetic scene: the grid plus its regions and objects, and its export to `semantic.json`.
+//! A synthetic scene: its levels (storeys, one grid each, all with the same grid geometry, floors
+//! in increasing height), its regions and objects, and its export to `semantic.json`.
 //!
 //! Ids are dense and 1-based: region `r` is `regions[r - 1]`, object `o` is `objects[o - 1]`.
-//! Every region owns three objects (its floor, its walls, its ceiling, categories "floor",
-//! "wall", "ceiling"), so that what a semantic image shows always maps to a region.
+//! Every region lies on one level and owns three objects (its floor, its walls, its ceiling,
+//! categories "floor", "wall", "ceiling"), so that what a semantic image shows always maps to a
+//! region. A staircase is an object of category "stairs" whose cells are the treads.
 
 use cofls_bundle::semantic::{Aabb, SceneSemantics, SemanticObject, SemanticRegion};
 
 use crate::grid::{CellRect, Grid};
 use crate::palette;
 
-/// Ceiling height above the scene floor.
+/// Ceiling height above a level's floor.
 pub(crate) const CEILING_M: f64 = 2.6;
+/// Thickness of the slab between a ceiling and the floor above it.
+pub(crate) const SLAB_M: f64 = 0.2;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum ObjectKind {
@@ -18,11 +22,13 @@ pub(crate) enum ObjectKind {
     Wall,
     Ceiling,
     Furniture,
+    Stairs,
 }
 
 #[derive(Debug, Clone)]
 pub(crate) struct RegionInfo {
     pub id: u16,
+    pub level: usize,
     pub category: String,
     pub floor_obj: u16,
     pub wall_obj: u16,
@@ -37,17 +43,24 @@ pub(crate) struct ObjectInfo {
     pub kind: ObjectKind,
     /// Base colour in 0..=1, before shading.
     pub rgb: [f32; 3],
-    /// Vertical extent above the floor (furniture only; structure uses the cells).
+    /// Vertical extent above the level's floor (furniture and stairs; structure uses the cells).
     pub bottom_m: f64,
     pub top_m: f64,
+}
+
+/// One storey.
+#[derive(Debug, Clone)]
+pub(crate) struct Level {
+    pub grid: Grid,
+    /// World Y of the floor.
+    pub floor_y: f64,
 }
 
 #[derive(Debug, Clone)]
 pub(crate) struct Scene {
     pub name: String,
-    pub grid: Grid,
-    /// World Y of the floor.
-    pub floor_y: f64,
+    /// Floors in increasing height, at least one.
+    pub levels: Vec<Level>,
     pub ceiling_m: f64,
     pub regions: Vec<RegionInfo>,
     pub objects: Vec<ObjectInfo>,
@@ -58,8 +71,36 @@ pub(crate) struct Scene {
 pub(crate) struct IdsExhausted;
 
 impl Scene {
+    /// A one-level scene.
     pub(crate) fn new(name: &str, grid: Grid, floor_y: f64) -> Self {
-        Self { name: name.to_string(), grid, floor_y, ceiling_m: CEILING_M, regions: Vec::new(), objects: Vec::new() }
+        Self {
+            name: name.to_string(),
+            levels: vec![Level { grid, floor_y }],
+            ceiling_m: CEILING_M,
+            regions: Vec::new(),
+            objects: Vec::new(),
+        }
+    }
+
+    /// Adds a level (empty, same grid geometry) with its floor at `floor_y`; returns its index.
+    pub(crate) fn add_level(&mut self, floor_y: f64) -> usize {
+        let g = &self.levels[0].grid;
+        let grid = Grid::new(g.nx, g.nz, g.origin_x, g.origin_z, g.cell_m);
+        self.levels.push(Level { grid, floor_y });
+        self.levels.len() - 1
+    }
+
+    /// The grid geometry every level shares (level 0's grid).
+    pub(crate) fn geometry(&self) -> &Grid {
+        &self.levels[0].grid
+    }
+
+    pub(crate) fn grid(&self, level: usize) -> &Grid {
+        &self.levels[level].grid
+    }
+
+    pub(crate) fn grid_mut(&mut self, level: usize) -> &mut Grid {
+        &mut self.levels[level].grid
     }
 
     pub(crate) fn region(&self, id: u16) -> Option<&RegionInfo> {
@@ -68,11 +109,6 @@ impl Scene {
 
     pub(crate) fn object(&self, id: u16) -> Option<&ObjectInfo> {
         id.checked_sub(1).and_then(|k| self.objects.get(usize::from(k)))
-    }
-
-    /// Region of the floor cell under world (x, z); 0 outside.
-    pub(crate) fn region_at(&self, x: f64, z: f64) -> u16 {
-        self.grid.cell_at(x, z).map_or(0, |(i, j)| self.grid.cell(i, j).region)
     }
 
     fn push_object(
@@ -88,25 +124,39 @@ impl Scene {
         Ok(id)
     }
 
-    /// Adds a region with its floor, wall and ceiling objects; returns its id.
-    pub(crate) fn add_region(&mut self, category: &str) -> Result<u16, IdsExhausted> {
+    /// Adds a region on `level` with its floor, wall and ceiling objects; returns its id.
+    pub(crate) fn add_region(&mut self, category: &str, level: usize) -> Result<u16, IdsExhausted> {
         let id = u16::try_from(self.regions.len() + 1).map_err(|_| IdsExhausted)?;
         let (floor_rgb, wall_rgb) = structure_colours(category, id);
         let ceiling = self.ceiling_m;
         let floor_obj = self.push_object("floor", id, ObjectKind::Floor, floor_rgb, [0.0, 0.0])?;
         let wall_obj = self.push_object("wall", id, ObjectKind::Wall, wall_rgb, [0.0, ceiling])?;
         let ceiling_obj = self.push_object("ceiling", id, ObjectKind::Ceiling, palette::category_rgb("ceiling"), [ceiling, ceiling])?;
-        self.regions.push(RegionInfo { id, category: category.to_string(), floor_obj, wall_obj, ceiling_obj });
+        self.regions.push(RegionInfo { id, level, category: category.to_string(), floor_obj, wall_obj, ceiling_obj });
         Ok(id)
     }
 
-    /// Adds a furniture box over `rect` from `bottom_m` to `top_m` above the floor, overwriting
-    /// the solids of those cells (callers check that the cells are free).
-    pub(crate) fn add_furniture(&mut self, category: &str, region: u16, rect: CellRect, extent_m: [f64; 2]) -> Result<u16, IdsExhausted> {
+    /// Adds a staircase object of `region` rising `rise_m` above its level's floor.
+    pub(crate) fn add_stairs(&mut self, region: u16, rise_m: f64) -> Result<u16, IdsExhausted> {
+        let rgb = jitter(palette::category_rgb("stairs"), self.objects.len() as u32);
+        self.push_object("stairs", region, ObjectKind::Stairs, rgb, [0.0, rise_m])
+    }
+
+    /// Adds a furniture box over `rect` of `level` from `bottom_m` to `top_m` above the floor,
+    /// overwriting the solids of those cells (callers check that the cells are free).
+    pub(crate) fn add_furniture(
+        &mut self,
+        level: usize,
+        category: &str,
+        region: u16,
+        rect: CellRect,
+        extent_m: [f64; 2],
+    ) -> Result<u16, IdsExhausted> {
         let rgb = jitter(palette::category_rgb(category), self.objects.len() as u32);
         let id = self.push_object(category, region, ObjectKind::Furniture, rgb, extent_m)?;
+        let grid = self.grid_mut(level);
         for (i, j) in rect.cells() {
-            let c = self.grid.cell_mut(i, j);
+            let c = grid.cell_mut(i, j);
             c.solid = id;
             c.bottom_m = extent_m[0] as f32;
             c.top_m = extent_m[1] as f32;
@@ -114,71 +164,92 @@ impl Scene {
         Ok(id)
     }
 
-    /// Takes out the furniture added last, over `rect` (placed only on empty cells, so the
-    /// cells become empty again).
-    pub(crate) fn remove_last_furniture(&mut self, rect: CellRect) {
+    /// Takes out the furniture added last, over `rect` of `level` (placed only on empty cells,
+    /// so the cells become empty again).
+    pub(crate) fn remove_last_furniture(&mut self, level: usize, rect: CellRect) {
         if self.objects.last().is_some_and(|o| o.kind == ObjectKind::Furniture) {
             self.objects.pop();
+            let grid = self.grid_mut(level);
             for (i, j) in rect.cells() {
-                let c = self.grid.cell_mut(i, j);
+                let c = grid.cell_mut(i, j);
                 (c.solid, c.bottom_m, c.top_m) = (0, 0.0, 0.0);
             }
         }
     }
 
-    /// Makes cell (i, j) a wall of its region from `bottom_m` to the ceiling.
-    pub(crate) fn set_wall(&mut self, i: usize, j: usize, bottom_m: f64) {
-        let region = self.grid.cell(i, j).region;
+    /// Makes cell (i, j) of `level` a wall of its region from `bottom_m` to the ceiling.
+    pub(crate) fn set_wall(&mut self, level: usize, i: usize, j: usize, bottom_m: f64) {
+        self.set_wall_extent(level, i, j, [bottom_m, self.ceiling_m]);
+    }
+
+    /// Makes cell (i, j) of `level` a wall of its region over `extent_m`.
+    pub(crate) fn set_wall_extent(&mut self, level: usize, i: usize, j: usize, extent_m: [f64; 2]) {
+        let region = self.grid(level).cell(i, j).region;
         let Some(wall) = self.region(region).map(|r| r.wall_obj) else {
             return;
         };
-        let ceiling = self.ceiling_m as f32;
-        let c = self.grid.cell_mut(i, j);
+        let c = self.grid_mut(level).cell_mut(i, j);
         c.solid = wall;
-        c.bottom_m = bottom_m as f32;
-        c.top_m = ceiling;
+        c.bottom_m = extent_m[0] as f32;
+        c.top_m = extent_m[1] as f32;
     }
 
     /// The `semantic.json` content: AABBs in the world frame from the cells each id covers.
     pub(crate) fn semantics(&self) -> SceneSemantics {
-        let g = &self.grid;
+        let g = self.geometry();
         let mut region_box = vec![CellBox::EMPTY; self.regions.len()];
         let mut object_box = vec![CellBox::EMPTY; self.objects.len()];
-        for j in 0..g.nz {
-            for i in 0..g.nx {
-                let c = g.cell(i, j);
-                if let Some(b) = usize::from(c.region).checked_sub(1).and_then(|k| region_box.get_mut(k)) {
-                    b.add(i, j);
-                }
-                if let Some(b) = usize::from(c.solid).checked_sub(1).and_then(|k| object_box.get_mut(k)) {
-                    b.add(i, j);
+        let mut stair_rise = vec![0.0f64; self.objects.len()];
+        for level in &self.levels {
+            let lg = &level.grid;
+            for j in 0..g.nz {
+                for i in 0..g.nx {
+                    let c = lg.cell(i, j);
+                    if let Some(b) = usize::from(c.region).checked_sub(1).and_then(|k| region_box.get_mut(k)) {
+                        b.add(i, j);
+                    }
+                    if let Some(b) = usize::from(c.solid).checked_sub(1).and_then(|k| object_box.get_mut(k)) {
+                        b.add(i, j);
+                    }
+                    if let Some(k) = usize::from(c.floor_obj).checked_sub(1) {
+                        if let Some(b) = object_box.get_mut(k) {
+                            b.add(i, j);
+                            stair_rise[k] = stair_rise[k].max(f64::from(c.tread_m));
+                        }
+                    }
                 }
             }
         }
-        let y0 = self.floor_y;
+        let level_y = |region: u16| self.region(region).map_or(self.levels[0].floor_y, |r| self.levels[r.level].floor_y);
         let regions = self
             .regions
             .iter()
             .zip(&region_box)
-            .map(|(r, b)| SemanticRegion { id: u32::from(r.id), category: r.category.clone(), aabb: b.aabb(g, y0, [0.0, self.ceiling_m]) })
+            .map(|(r, b)| SemanticRegion {
+                id: u32::from(r.id),
+                category: r.category.clone(),
+                aabb: b.aabb(g, self.levels[r.level].floor_y, [0.0, self.ceiling_m]),
+            })
             .collect();
         let objects = self
             .objects
             .iter()
             .zip(&object_box)
-            .map(|(o, b)| {
+            .zip(&stair_rise)
+            .map(|((o, b), &rise)| {
                 let region_cells = usize::from(o.region).checked_sub(1).and_then(|k| region_box.get(k)).copied().unwrap_or(CellBox::EMPTY);
                 let (cells, extent) = match o.kind {
                     ObjectKind::Floor => (region_cells, [0.0, 0.0]),
                     ObjectKind::Ceiling => (region_cells, [self.ceiling_m, self.ceiling_m]),
                     ObjectKind::Wall => (if b.is_empty() { region_cells } else { *b }, [0.0, self.ceiling_m]),
                     ObjectKind::Furniture => (*b, [o.bottom_m, o.top_m]),
+                    ObjectKind::Stairs => (*b, [0.0, rise]),
                 };
                 SemanticObject {
                     id: u32::from(o.id),
                     category: o.category.clone(),
                     region: (o.region != 0).then_some(u32::from(o.region)),
-                    aabb: cells.aabb(g, y0, extent),
+                    aabb: cells.aabb(g, level_y(o.region), extent),
                 }
             })
             .collect();
@@ -254,14 +325,14 @@ mod tests {
     #[test]
     fn semantics_cover_regions_and_objects_with_world_boxes() {
         let mut s = Scene::new("t", Grid::new(20, 10, -1.0, 2.0, 0.1), 0.5);
-        let r = s.add_region("family room/lounge").unwrap();
+        let r = s.add_region("family room/lounge", 0).unwrap();
         for j in 0..10 {
             for i in 0..20 {
-                s.grid.cell_mut(i, j).region = r;
+                s.grid_mut(0).cell_mut(i, j).region = r;
             }
         }
-        s.set_wall(0, 0, 0.0);
-        let sofa = s.add_furniture("sofa", r, CellRect { i0: 2, j0: 3, i1: 6, j1: 5 }, [0.0, 0.8]).unwrap();
+        s.set_wall(0, 0, 0, 0.0);
+        let sofa = s.add_furniture(0, "sofa", r, CellRect { i0: 2, j0: 3, i1: 6, j1: 5 }, [0.0, 0.8]).unwrap();
         let sem = s.semantics();
         sem.validate().unwrap();
         assert_eq!(sem.objects.len(), 4);
@@ -274,7 +345,5 @@ mod tests {
         assert!((lo[2] - 2.3).abs() < 1e-9 && (hi[2] - 2.5).abs() < 1e-9);
         let floor = sem.objects.iter().find(|o| o.category == "floor").unwrap();
         assert!((floor.aabb.size[0] - 2.0).abs() < 1e-9 && floor.aabb.center[1] == 0.5);
-        assert_eq!(s.region_at(0.0, 2.5), r);
-        assert_eq!(s.region_at(5.0, 2.5), 0);
     }
 }
