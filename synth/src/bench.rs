@@ -56,15 +56,17 @@ pub fn render_benchmark(opts: &SynthOptions, frames: usize) -> Result<RenderBenc
         }
     }
     let mut image_digest = key_of_str("");
-    // Wall time is only reported, never written into a bundle.
-    let started = Instant::now();
+    // Wall time of the render calls only (not of the digest); only reported, never written
+    // into a bundle.
+    let mut seconds = 0.0;
     for (s, pose) in &poses {
+        let started = Instant::now();
         let frame = render::render(&scenes[*s].render, pose, &cam);
+        seconds += started.elapsed().as_secs_f64();
         for (&d, &id) in frame.depth_mm.iter().zip(&frame.semantic) {
             image_digest = fnv_u64(image_digest, u64::from(d) << 16 | u64::from(id));
         }
     }
-    let seconds = started.elapsed().as_secs_f64();
     Ok(RenderBench { frames: poses.len(), seconds, pose_digest, image_digest })
 }
 

@@ -12,7 +12,7 @@
 
 use crate::mesh::Triangle;
 
-const LEAF_SIZE: usize = 4;
+const LEAF_SIZE: usize = 8;
 const BINS: usize = 16;
 
 #[derive(Debug, Clone, Copy, PartialEq)]

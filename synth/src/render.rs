@@ -99,11 +99,15 @@ const S_EPS: f32 = 1e-5;
 struct ColumnRays<'a> {
     /// Camera position.
     o: [f32; 3],
-    /// Horizontal direction (unit forward component), and 1 / |d|^2.
+    /// Horizontal direction (unit forward component), its inverse per axis (0 where the
+    /// component is 0) and 1 / |d|^2.
     d: [f32; 2],
+    inv_d: [f32; 2],
     inv_d2: f32,
-    /// Slope of every row's ray (decreasing down the image), and the row of slope 0.
+    /// Slope of every row's ray (decreasing down the image) and its inverse, and the row of
+    /// slope 0.
     slope: &'a [f32],
+    inv_slope: &'a [f32],
     centre_row: f32,
     focal_px: f32,
 }
@@ -132,7 +136,8 @@ impl ColumnRays<'_> {
                     return None;
                 }
             } else {
-                let (ta, tb) = ((lo[a] - self.o[a]) / d, (hi[a] - self.o[a]) / d);
+                let inv = self.inv_d[k];
+                let (ta, tb) = ((lo[a] - self.o[a]) * inv, (hi[a] - self.o[a]) * inv);
                 t0 = t0.max(ta.min(tb));
                 t1 = t1.min(ta.max(tb));
             }
@@ -260,7 +265,38 @@ fn hit_triangle(tri: &Triangle, k: u32, rays: &ColumnRays, hits: &mut ColumnHits
     let Some((p, q)) = rays.cut(tri) else { return };
     let (bp, bq) = (p[1] / p[0], q[1] / q[0]);
     let Some((v0, v1)) = rays.rows(bp.min(bq), bp.max(bq), r0, r1) else { return };
+    // The mesh's faces are horizontal or vertical: their segments have constant height or
+    // constant z-depth, where a row's hit needs no division.
+    if tri.v[0][1] == tri.v[1][1] && tri.v[1][1] == tri.v[2][1] {
+        let y = 0.5 * (p[1] + q[1]);
+        let (t_lo, t_hi) = (p[0].min(q[0]), p[0].max(q[0]));
+        let slack = S_EPS * (t_hi - t_lo).max(1.0);
+        for v in v0..=v1 {
+            let t = y * rays.inv_slope[v];
+            if t >= t_lo - slack && t <= t_hi + slack && t >= T_NEAR && t < hits.t[v] {
+                hits.t[v] = t;
+                hits.tri[v] = k;
+            }
+        }
+        return;
+    }
     let (dt, dy) = (q[0] - p[0], q[1] - p[1]);
+    if dt.abs() <= S_EPS * p[0].max(q[0]) {
+        let t = 0.5 * (p[0] + q[0]);
+        let (y_lo, y_hi) = (p[1].min(q[1]), p[1].max(q[1]));
+        let slack = S_EPS * (y_hi - y_lo).max(1.0);
+        if t < T_NEAR {
+            return;
+        }
+        for v in v0..=v1 {
+            let y = rays.slope[v] * t;
+            if y >= y_lo - slack && y <= y_hi + slack && t < hits.t[v] {
+                hits.t[v] = t;
+                hits.tri[v] = k;
+            }
+        }
+        return;
+    }
     for v in v0..=v1 {
         let b = rays.slope[v];
         let denom = dy - b * dt;
@@ -289,6 +325,7 @@ pub(crate) fn render(rs: &RenderScene, pose: &Pose, cam: &Camera) -> Frame {
     let cam_y = pose.position[1] + cam.height_m;
     let o = [pose.position[0] as f32, cam_y as f32, pose.position[2] as f32];
     let slope: Vec<f32> = (0..h).map(|v| (-(v as f64 + 0.5 - 0.5 * h as f64) / f) as f32).collect();
+    let inv_slope: Vec<f32> = slope.iter().map(|&b| 1.0 / b).collect();
     let max_mm = (cam.depth_max_m * 1000.0).round().clamp(1.0, 65535.0) as f32;
     let mut hits = ColumnHits { t: Vec::with_capacity(h), tri: Vec::with_capacity(h) };
     let mut stack = Vec::with_capacity(64);
@@ -298,8 +335,10 @@ pub(crate) fn render(rs: &RenderScene, pose: &Pose, cam: &Camera) -> Frame {
         let rays = ColumnRays {
             o,
             d: [d[0] as f32, d[1] as f32],
+            inv_d: d.map(|c| if c == 0.0 { 0.0 } else { (1.0 / c) as f32 }),
             inv_d2: (1.0 / (d[0] * d[0] + d[1] * d[1])) as f32,
             slope: &slope,
+            inv_slope: &inv_slope,
             centre_row: (0.5 * h as f64 - 0.5) as f32,
             focal_px: f as f32,
         };
