@@ -238,7 +238,7 @@ pub(crate) fn vocabulary() -> Vec<String> {
     for t in ALL_TEMPLATES.iter().flat_map(|t| t.iter()) {
         add(&t.replace("{r}", "").replace("{o}", "").replace("{d}", ""));
     }
-    for r in palette::ROOM_NAMES.iter().chain(&palette::CONNECTOR_NAMES) {
+    for r in palette::ROOM_NAMES.iter().chain(&palette::CONNECTOR_NAMES).chain(&[palette::STAIRS_REGION]) {
         add(palette::region_words(r));
     }
     for c in palette::ALLOWED_OBJECT_CATEGORIES {

@@ -45,13 +45,17 @@ fn reads_back_and_replays_consistently(dir: &Path, report: &SynthReport, back: &
         assert!(worst < 1e-3);
         // No sliding in synthetic scenes: integrating the actions blindly from the start pose
         // (0.25 m along (-sin yaw, -cos yaw), 15 degree turns) reproduces every location.
+        // Heights follow the floors and stairs: on the navmesh (checked above), never more than
+        // one riser per step.
         let (mut p, mut yaw, mut k) = (r.episode.start_position, common::yaw_of(r.episode.start_rotation), 1);
         for &a in &r.gt.actions {
             match a {
                 1 => {
                     p = [p[0] - 0.25 * yaw.sin(), p[1], p[2] - 0.25 * yaw.cos()];
                     let logged = r.gt.locations[k];
-                    assert!((0..3).all(|c| (p[c] - logged[c]).abs() < 1e-6), "location {k}: {p:?} vs {logged:?}");
+                    assert!((p[0] - logged[0]).abs() < 1e-6 && (p[2] - logged[2]).abs() < 1e-6, "location {k}: {p:?} vs {logged:?}");
+                    assert!((logged[1] - r.gt.locations[k - 1][1]).abs() <= 0.2, "location {k} climbs more than a riser");
+                    p[1] = logged[1];
                     k += 1;
                 }
                 2 => yaw += 15f64.to_radians(),
@@ -74,7 +78,8 @@ fn reads_back_and_replays_consistently(dir: &Path, report: &SynthReport, back: &
             assert!(d > 1.0 && d < 3.0, "reference points about 2 m apart, got {d}");
         }
         let sem = &back.semantics[&r.scene];
-        let (a, b) = (regions_at(sem, ep.start_position[0], ep.start_position[2]), regions_at(sem, goal[0], goal[2]));
+        let s = ep.start_position;
+        let (a, b) = (regions_at(sem, s[0], s[1], s[2]), regions_at(sem, goal[0], goal[1], goal[2]));
         assert_eq!((a.len(), b.len()), (1, 1), "start and goal each lie in one room");
         assert_ne!(a, b, "episode {}: start and goal in different rooms", ep.episode_id);
     }
@@ -90,10 +95,22 @@ fn reads_back_and_replays_consistently(dir: &Path, report: &SynthReport, back: &
             }
         }
         let furniture: BTreeSet<&str> =
-            sem.objects.iter().map(|o| o.category.as_str()).filter(|c| !["floor", "wall", "ceiling"].contains(c)).collect();
+            sem.objects.iter().map(|o| o.category.as_str()).filter(|c| !["floor", "wall", "ceiling", "stairs"].contains(c)).collect();
         assert!(furniture.iter().all(|c| ALLOWED_OBJECT_CATEGORIES.contains(c)), "{furniture:?}");
-        assert!((3..=6).contains(&sem.regions.len()));
+        let floors: BTreeSet<u64> = sem.regions.iter().map(|r| (r.aabb.min()[1] * 100.0).round() as u64).collect();
+        assert!((3 * floors.len()..=6 * floors.len()).contains(&sem.regions.len()));
     }
+    // The last scene has two floors 2.8 m apart; every other of its episodes climbs the stair
+    // from the lower to the upper floor, step by step on the navmesh.
+    let two_floor = back.semantics.keys().last().unwrap();
+    let heights: BTreeSet<i64> = back.navmeshes[two_floor].vertices.iter().map(|v| (v[1] * 100.0).round() as i64).collect();
+    assert!(heights.contains(&0) && heights.contains(&280) && heights.len() > 20, "{heights:?}");
+    let climbs = back
+        .replayed
+        .iter()
+        .filter(|r| &r.scene == two_floor && r.gt.locations[0][1].abs() < 1e-6 && (r.gt.locations.last().unwrap()[1] - 2.8).abs() < 1e-4)
+        .count();
+    assert!(climbs >= 2, "{climbs} episodes climb the stair");
     assert!(back.semantics.values().flat_map(|s| &s.regions).any(|r| r.category.contains('/')) || back.semantics.len() < 3);
     let report_json: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("synth_report.json")).unwrap()).unwrap();
     assert_eq!(report_json["frames_written"], report.frames_written);
@@ -165,7 +182,7 @@ fn shows_furniture_and_other_rooms(back: &ReadBack) {
                 *counts.entry(s).or_default() += 1;
             }
             assert!(!counts.contains_key(&0), "every pixel sees an object");
-            let here = regions_at(sem, f64::from(row.position[0]), f64::from(row.position[2]));
+            let here = regions_at(sem, f64::from(row.position[0]), f64::from(row.position[1]), f64::from(row.position[2]));
             let mut other = 0;
             for (&id, &n) in &counts {
                 let o = by_id[&u32::from(id)];
@@ -208,7 +225,7 @@ fn floor_pixels_carry_the_floor_id_at_the_floor_depth(back: &ReadBack) {
                 continue;
             }
             let id = u32::from(decode_gray16(&row.semantic, 224, 224).unwrap().get(112, 223));
-            let floors: Vec<u32> = regions_at(sem, hit[0], hit[1])
+            let floors: Vec<u32> = regions_at(sem, hit[0], p[1], hit[1])
                 .iter()
                 .flat_map(|&reg| sem.objects.iter().filter(move |o| o.category == "floor" && o.region == Some(reg)).map(|o| o.id))
                 .collect();
@@ -220,7 +237,7 @@ fn floor_pixels_carry_the_floor_id_at_the_floor_depth(back: &ReadBack) {
 }
 
 fn small(seed: u64, dataset: Dataset) -> SynthOptions {
-    SynthOptions { scenes: 2, episodes: 3, seed, split: "val".into(), dataset, image_size: 64, room_scale: 1.0 }
+    SynthOptions { scenes: 2, episodes: 3, seed, split: "val".into(), dataset, image_size: 64, room_scale: 1.0, multi_floor_scenes: 0 }
 }
 
 fn files_of(dir: &std::path::Path) -> BTreeMap<String, Vec<u8>> {

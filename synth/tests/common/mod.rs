@@ -141,6 +141,11 @@ pub fn check_replay(r: &Replayed, meta: &BundleMeta, mesh: &NavMesh) -> f64 {
 }
 
 /// Region ids whose AABB footprint contains (x, z).
-pub fn regions_at(sem: &SceneSemantics, x: f64, z: f64) -> Vec<u32> {
-    sem.regions.iter().filter(|r| r.aabb.contains_xz(x, z)).map(|r| r.id).collect()
+/// The regions whose AABB holds (x, z) with `y` at most 0.1 m outside its height range.
+pub fn regions_at(sem: &SceneSemantics, x: f64, y: f64, z: f64) -> Vec<u32> {
+    sem.regions
+        .iter()
+        .filter(|r| r.aabb.contains_xz(x, z) && y >= r.aabb.min()[1] - 0.1 && y <= r.aabb.max()[1] + 0.1)
+        .map(|r| r.id)
+        .collect()
 }
