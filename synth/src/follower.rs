@@ -60,13 +60,16 @@ pub(crate) fn follow(waypoints: &[[f64; 2]], start: usize, start_yaw_rad: f64, m
         // Yaw from the net turn count, exactly as a replay computes it.
         let yaw = start_yaw_rad + net_turns as f64 * motion.turn_rad;
         out.poses.push((world(node, pos), yaw));
-        if dist2(pos, goal) <= STOP_RADIUS_M {
+        // Near the goal only at the end of the path (it may pass under the goal a floor
+        // below).
+        let near_end = progress >= total - 1.0;
+        if near_end && dist2(pos, goal) <= STOP_RADIUS_M {
             out.actions.push(STOP);
             return Some(out);
         }
         progress = path::project(waypoints, pos, progress, progress + 1.0);
         let target = path::point_at(waypoints, (progress + LOOKAHEAD_M).min(total));
-        let target = if dist2(pos, goal) < LOOKAHEAD_M { goal } else { target };
+        let target = if near_end && dist2(pos, goal) < LOOKAHEAD_M { goal } else { target };
         let err = pose::wrap_angle(pose::yaw_of_direction([target[0] - pos[0], target[1] - pos[1]]) - yaw);
         let f = pose::forward_xz(yaw);
         let next = [pos[0] + motion.step_m * f[0], pos[1] + motion.step_m * f[1]];
