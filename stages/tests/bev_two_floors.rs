@@ -137,3 +137,37 @@ fn free_space_of_a_two_floor_scene_follows_the_height_rule_cell_by_cell() {
     assert!(checked > 25_000);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn an_episode_climbing_the_stair_passes_ingests_pose_checks() {
+    let dir = std::env::temp_dir().join(format!("cofls-stages-climb-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let opts = cofls_synth::SynthOptions { scenes: 1, episodes: 1, multi_floor_scenes: 1, seed: 3, ..Default::default() };
+    cofls_synth::write_synthetic_bundle(&dir, &opts).unwrap();
+    let layout = BundleLayout::new(&dir);
+    let meta = layout.read_meta().unwrap();
+    let file = cofls_bundle::vlnce::read_episode_file(&layout.episodes("train")).unwrap();
+    let gt = cofls_bundle::vlnce::read_gt_file(&layout.gt("train")).unwrap();
+    let fg = cofls_bundle::subinstr::read_fgr2r(&layout.subinstructions(cofls_bundle::meta::Dataset::R2r, "train")).unwrap();
+    let ep = &file.episodes[0];
+    let entry = gt[&ep.episode_id].as_ref().unwrap();
+    let heights: Vec<f64> = entry.locations.iter().map(|p| p[1]).collect();
+    assert!(heights[0].abs() < 1e-6 && (heights[heights.len() - 1] - 2.8).abs() < 1e-4, "climbs the stair");
+    let replay = read_replay(&layout.replay("train", &ep.episode_id)).unwrap();
+    let src = cofls_stages::ingest::EpisodeSources {
+        split: "train",
+        scene: "synth_000",
+        meta: &meta,
+        episode: ep,
+        gt: entry,
+        annotation: fg[&ep.trajectory_id].as_ref().unwrap(),
+        replay: &replay,
+        files: cofls_stages::ingest::SourceFiles { gt: "gt", subinstructions: "fg", replay: "replay" },
+    };
+    let out = cofls_stages::ingest::ingest_episode(&src, &cofls_stages::ingest::IngestConfig::default());
+    assert!(out.rejects.is_empty(), "{:?}", out.rejects);
+    assert_eq!(out.frames.len(), replay.len());
+    // The frames' heights are the replay's: they follow the stair.
+    assert!(out.frames.iter().zip(&replay).all(|(f, r)| f.position == r.position));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
