@@ -42,10 +42,8 @@ impl Bounds {
     const EMPTY: Bounds = Bounds { lo: [f32::INFINITY; 3], hi: [f32::NEG_INFINITY; 3] };
 
     fn grow(&mut self, p: [f32; 3]) {
-        for a in 0..3 {
-            self.lo[a] = self.lo[a].min(p[a]);
-            self.hi[a] = self.hi[a].max(p[a]);
-        }
+        self.lo = [0, 1, 2].map(|a| self.lo[a].min(p[a]));
+        self.hi = [0, 1, 2].map(|a| self.hi[a].max(p[a]));
     }
 
     fn join(&mut self, b: &Bounds) {

@@ -433,9 +433,9 @@ fn keep_out_zones(g: &Grid, levels: usize, doors: &[Door], stairs: &[Stair]) -> 
     for s in stairs {
         let r = s.rect;
         let zone = CellRect { i0: r.i0.saturating_sub(reach), j0: r.j0, i1: (r.i1 + reach).min(g.nx), j1: (r.j1 + reach).min(g.nz) };
-        for level in 0..levels.min(2) {
+        for zone_cells in keep_out.iter_mut().take(2) {
             for (i, j) in zone.cells() {
-                keep_out[level][g.idx(i, j)] = true;
+                zone_cells[g.idx(i, j)] = true;
             }
         }
     }

@@ -52,9 +52,11 @@ struct Attr {
     base_y: f32,
 }
 
+/// Attributes as a key that orders and compares them exactly (floats by their bits).
+type AttrKey = (u16, FaceKind, u32, u32);
+
 impl Attr {
-    /// A key that orders and compares attributes exactly (floats by their bits).
-    fn key(&self) -> (u16, FaceKind, u32, u32) {
+    fn key(&self) -> AttrKey {
         (self.object, self.kind, self.light.to_bits(), self.base_y.to_bits())
     }
 }
@@ -194,7 +196,7 @@ fn side_light(grid: &Grid, i: usize, j: usize, axis: Axis) -> f64 {
 }
 
 /// A side face on a cell edge, before merging: its height range and attributes.
-type SideKey = (u64, u64, (u16, FaceKind, u32, u32), bool);
+type SideKey = (u64, u64, AttrKey, bool);
 
 /// Builds the mesh of a scene.
 pub(crate) fn build(scene: &Scene) -> Vec<Triangle> {
@@ -217,8 +219,8 @@ pub(crate) fn build(scene: &Scene) -> Vec<Triangle> {
 }
 
 fn horizontal_faces(g: &Grid, columns: &[Vec<Span>], inside: &[bool], tris: &mut Vec<Triangle>) {
-    // (height bits, attribute key) -> cells, in row-major order.
-    let mut faces: BTreeMap<(u64, (u16, FaceKind, u32, u32)), (f64, Attr, Vec<(usize, usize)>)> = BTreeMap::new();
+    // (height bits, attribute key) -> (height, attributes, cells in row-major order).
+    let mut faces: BTreeMap<(u64, AttrKey), HorizontalFaces> = BTreeMap::new();
     for j in 0..g.nz {
         for i in 0..g.nx {
             let k = g.idx(i, j);
@@ -247,6 +249,9 @@ fn horizontal_faces(g: &Grid, columns: &[Vec<Span>], inside: &[bool], tris: &mut
         }
     }
 }
+
+/// The cells of the horizontal faces at one height with one set of attributes.
+type HorizontalFaces = (f64, Attr, Vec<(usize, usize)>);
 
 /// Greedy rectangles covering a row-major sorted cell list: runs along i, then runs of equal
 /// extent in consecutive rows joined.
@@ -295,16 +300,12 @@ fn side_faces(scene: &Scene, columns: &[Vec<Span>], inside: &[bool], axis: Axis,
     let g = scene.geometry();
     let (lines, along) = if axis == Axis::X { (g.nx, g.nz) } else { (g.nz, g.nx) };
     let cell = |line: usize, s: usize| if axis == Axis::X { (line, s) } else { (s, line) };
-    let mut attrs: BTreeMap<(u16, FaceKind, u32, u32), Attr> = BTreeMap::new();
+    let mut attrs: BTreeMap<AttrKey, Attr> = BTreeMap::new();
     for line in 1..lines {
         // key -> first edge index of the open run
         let mut open: BTreeMap<SideKey, usize> = BTreeMap::new();
         let mut here: Vec<(SideKey, f64, f64)> = Vec::new();
-        let close = |key: &SideKey,
-                     start: usize,
-                     end: usize,
-                     attrs: &BTreeMap<(u16, FaceKind, u32, u32), Attr>,
-                     tris: &mut Vec<Triangle>| {
+        let close = |key: &SideKey, start: usize, end: usize, attrs: &BTreeMap<AttrKey, Attr>, tris: &mut Vec<Triangle>| {
             let attr = attrs[&key.2];
             let (y0, y1) = (f64::from_bits(key.0), f64::from_bits(key.1));
             let (p0, p1) =

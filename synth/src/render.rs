@@ -343,13 +343,11 @@ pub(crate) fn render(rs: &RenderScene, pose: &Pose, cam: &Camera) -> Frame {
             focal_px: f as f32,
         };
         trace_column(&rs.bvh, &rays, &mut hits, &mut stack);
-        for v in 0..h {
-            let k = hits.tri[v];
+        for (v, (&k, &t)) in hits.tri.iter().zip(&hits.t).enumerate() {
             if k == NO_HIT {
                 continue;
             }
             let tri = &rs.bvh.triangles[k as usize];
-            let t = hits.t[v];
             let px = v * w + u;
             // Equal to round() for positive depths, without the library call.
             frame.depth_mm[px] = (t * 1000.0 + 0.5).clamp(1.0, max_mm) as u16;

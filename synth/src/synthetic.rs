@@ -113,7 +113,7 @@ fn plan_route(
     k: usize,
     motion: &Motion,
 ) -> Result<Planning, String> {
-    let cross_floor = ctx.scene.levels.len() > 1 && k % 2 == 0;
+    let cross_floor = ctx.scene.levels.len() > 1 && k.is_multiple_of(2);
     let starts: Vec<&(u16, usize, Vec<usize>)> = endpoints.iter().filter(|e| !cross_floor || e.1 == 0).collect();
     let goal_max_m = if cross_floor { CROSS_FLOOR_GOAL_MAX_M } else { GOAL_MAX_M };
     let mut best: Option<(usize, Planning)> = None;

@@ -106,8 +106,8 @@ impl Walk {
         for l in 0..levels {
             let edge = walk.edges(l);
             let w = walkable_from_edges(&walk.grid, &edge, radius_m);
-            for k in 0..n {
-                walk.walkable[l * n + k] = w[k] && walk.clear[l * n + k];
+            for (k, &away) in w.iter().enumerate() {
+                walk.walkable[l * n + k] = away && walk.clear[l * n + k];
             }
             if with_clearance {
                 let c = clearance_from_edges(&walk.grid, &edge);
@@ -544,7 +544,7 @@ mod tests {
                     c.raise_m = c.floor_m;
                 }
                 s.grid_mut(up).cell_mut(i, j).region = r1;
-                if !(band && i >= 60 && i < 78) {
+                if !(band && (60..78).contains(&i)) {
                     let open = band && i >= 20;
                     s.grid_mut(up).cell_mut(i, j).open = open;
                     if !open {
@@ -591,6 +591,6 @@ mod tests {
             assert!((w.surface_y(a, x + 0.02, 1.025) - (x + 0.02 - 1.0) / 2.0).abs() < 1e-6, "x = {x}");
         }
         let heights: Vec<f32> = mesh.vertices.iter().map(|v| v[1]).collect();
-        assert!(heights.iter().any(|&h| h == 1.0) && heights.iter().any(|&h| h == 0.0) && heights.iter().any(|&h| h > 0.4 && h < 0.6));
+        assert!(heights.contains(&1.0) && heights.contains(&0.0) && heights.iter().any(|&h| h > 0.4 && h < 0.6));
     }
 }
