@@ -81,6 +81,9 @@ enum Command {
         /// Seed of every random draw (scenes, episodes, carved rooms).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// How many scenes (the last ones) have two floors joined by a stair.
+        #[arg(long, default_value_t = SynthOptions::default().multi_floor_scenes, conflicts_with = "episodes_from")]
+        multi_floor_scenes: usize,
         /// Width and height of every image, pixels.
         #[arg(long, default_value_t = SynthOptions::default().image_size, value_parser = clap::value_parser!(u32).range(16..=4096), conflicts_with = "episodes_from")]
         image_size: u32,
@@ -207,13 +210,13 @@ fn bundle_or_default(args: &BuildArgs) -> Result<PathBuf> {
 }
 
 fn synth(cli: SynthCli) -> Result<ExitCode> {
-    let SynthCli { out, scenes, episodes, seed, image_size, episodes_from, split, limit } = cli;
+    let SynthCli { out, scenes, episodes, seed, multi_floor_scenes, image_size, episodes_from, split, limit } = cli;
     let report = match episodes_from {
         Some(dir) => {
             cofls_synth::write_bundle_from_episodes(&out, &cofls_synth::FromEpisodesOptions { episodes_dir: dir, split, limit, seed })
         }
         None => {
-            let opts = SynthOptions { scenes, episodes, seed, image_size, ..SynthOptions::default() };
+            let opts = SynthOptions { scenes, episodes, seed, multi_floor_scenes, image_size, ..SynthOptions::default() };
             cofls_synth::write_synthetic_bundle(&out, &opts)
         }
     }
@@ -237,6 +240,7 @@ struct SynthCli {
     scenes: usize,
     episodes: usize,
     seed: u64,
+    multi_floor_scenes: usize,
     image_size: u32,
     episodes_from: Option<PathBuf>,
     split: String,
@@ -311,8 +315,8 @@ fn run_status(args: BuildArgs) -> Result<ExitCode> {
 
 fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
-        Command::Synth { out, scenes, episodes, seed, image_size, episodes_from, split, limit } => {
-            synth(SynthCli { out, scenes, episodes, seed, image_size, episodes_from, split, limit })
+        Command::Synth { out, scenes, episodes, seed, multi_floor_scenes, image_size, episodes_from, split, limit } => {
+            synth(SynthCli { out, scenes, episodes, seed, multi_floor_scenes, image_size, episodes_from, split, limit })
         }
         Command::Build { args, threads, shard, keep_going } => run_build(args, threads, shard, keep_going),
         Command::Config { config } => {

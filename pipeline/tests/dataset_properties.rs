@@ -59,6 +59,7 @@ fn default_build_is_complete_and_physically_sound() {
         assert_eq!(bev.n_eff as usize, bev.mask.iter().filter(|m| *m & cofls_schemas::mask_bits::EFF != 0).count());
     }
     families_appear_and_texts_name_targets(&b);
+    region_goals_are_on_the_agents_storey(&b, &bundle);
     trajectories_start_at_origin_and_end_at_goal(&b);
     distances_are_ordered(&b);
     field_directions_are_unit_and_escapes_approach_free_space(&b);
@@ -120,6 +121,35 @@ fn region_targets_are_ranked_first(slots: &[SlotRow]) {
         frames_with_both += usize::from(!regions.is_empty() && !objects.is_empty());
     }
     assert!(regions_checked > 0 && frames_with_both > 0, "the check saw {regions_checked} regions, {frames_with_both} mixed pools");
+}
+
+/// Regression: in the two-floor scene a room of the other storey, seen through the stairwell, got
+/// a "goal" on the navigable floor below it, at the agent's feet (51 slots of the default build
+/// with no action). A region's goal lies in its AABB in height too, and no region holding the
+/// agent is a goal.
+fn region_goals_are_on_the_agents_storey(b: &Built, bundle: &std::path::Path) {
+    let positions: HashMap<(&str, u32), [f32; 3]> = b.frames.iter().map(|f| ((f.episode_id.as_str(), f.frame_idx), f.position)).collect();
+    let scenes: HashMap<(&str, u32), &str> = b.frames.iter().map(|f| ((f.episode_id.as_str(), f.frame_idx), f.scene.as_str())).collect();
+    let mut semantics = HashMap::new();
+    let mut checked = 0;
+    for s in b.slots.iter().filter(|s| Family::parse(&s.family).is_some_and(|f| f.is_region())) {
+        let key = (s.episode_id.as_str(), s.frame_idx);
+        let scene = scenes[&key];
+        let sem = semantics
+            .entry(scene)
+            .or_insert_with(|| cofls_bundle::semantic::read_semantics(&bundle.join(format!("scenes/{scene}/semantic.json"))).unwrap());
+        let region = sem.regions.iter().find(|r| Some(r.id) == s.region_id).unwrap();
+        let (lo, hi) = (region.aabb.min(), region.aabb.max());
+        let y = f64::from(s.goal_world[1]);
+        assert!(y >= lo[1] - 0.5 && y <= hi[1] + 0.5, "{key:?}: region {} goal at y {y} outside its span {lo:?}..{hi:?}", region.id);
+        let a = positions[&key].map(f64::from);
+        let holds = a[0] >= lo[0] && a[0] <= hi[0] && a[2] >= lo[2] && a[2] <= hi[2] && a[1] >= lo[1] - 0.5 && a[1] <= hi[1] + 0.5;
+        assert!(!holds, "{key:?}: region {} holds the agent", region.id);
+        checked += 1;
+    }
+    assert!(checked > 100, "{checked} region candidates");
+    let degenerate = b.targets.iter().filter(|t| t.action.is_none()).count();
+    assert!(degenerate * 200 < b.targets.len(), "{degenerate} of {} slots have no action", b.targets.len());
 }
 
 fn traj_end(t: &TargetRow) -> [f32; 2] {

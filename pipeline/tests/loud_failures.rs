@@ -282,8 +282,19 @@ fn every_option_in_help_has_a_description_and_a_default() {
         assert!(o.status.success());
         let help = stdout(&o);
         let options = help.split("Options:").nth(1).unwrap_or("");
-        for line in options.lines().filter(|l| l.trim_start().starts_with('-')) {
-            let (flag, rest) = line.trim_start().split_once("  ").unwrap_or((line.trim(), ""));
+        // Each option: its flag line, and its description on that line or the lines below
+        // (clap moves it there when a flag is long).
+        let mut entries: Vec<(String, String)> = Vec::new();
+        for line in options.lines() {
+            let trimmed = line.trim_start();
+            if trimmed.starts_with('-') {
+                let (flag, rest) = trimmed.split_once("  ").unwrap_or((trimmed, ""));
+                entries.push((flag.trim().to_string(), rest.trim().to_string()));
+            } else if let Some(last) = entries.last_mut() {
+                last.1 = format!("{} {}", last.1, trimmed).trim().to_string();
+            }
+        }
+        for (flag, rest) in &entries {
             assert!(!rest.trim().is_empty(), "{c}: {flag} has no description");
             let takes_value = flag.contains('<');
             let required = c == "synth" && flag.starts_with("--out");

@@ -14,8 +14,8 @@
 //!
 //! Visibility: an object covers at least `object_min_pixels` (at 224x224-equivalent resolution),
 //! its category at least `category_min_pixels`, its category is in the allow list and its centre
-//! lies 0.3-8 m away; a region's objects cover at least `region_min_pixels` and it is not the
-//! region the agent stands in. Goals: objects, the first navigable point walking from the centre
+//! lies 0.3-8 m away; a region's objects cover at least `region_min_pixels` and it is not a
+//! region the agent stands in (regions overlap: a stairwell's storeys, doorways). Goals: objects, the first navigable point walking from the centre
 //! toward the agent (at most 1 m); passed objects, the same walk from a point beside and past the
 //! object;
 //! regions, the median-range navigable floor point of the region seen in the frame (else the
@@ -40,7 +40,7 @@ use crate::rng::KeyedRng;
 use crate::templates::{fill, object_display_name, phrases, region_display_name};
 
 pub const NAME: &str = "expand";
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 
 /// Which template families may be sampled.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -244,14 +244,17 @@ impl SceneInfo {
         }
     }
 
-    /// The smallest region whose AABB holds the agent (XZ, and its floor within the AABB's
-    /// vertical span give or take half a metre).
+    /// The smallest region that holds the agent (see [`holds_agent`]).
     fn current_region(&self, p: [f64; 3]) -> Option<&RegionInfo> {
-        self.regions
-            .values()
-            .filter(|r| r.contains_xz(p[0], p[2]) && p[1] >= r.lo[1] - 0.5 && p[1] <= r.hi[1] + 0.5)
-            .min_by(|a, b| a.area().total_cmp(&b.area()).then(a.id.cmp(&b.id)))
+        self.regions.values().filter(|r| holds_agent(r, p)).min_by(|a, b| a.area().total_cmp(&b.area()).then(a.id.cmp(&b.id)))
     }
+}
+
+/// Whether a region's AABB holds the agent at `p`: in XZ, with its floor within the AABB's
+/// vertical span give or take half a metre. Regions overlap (a stairwell's storeys, a doorway):
+/// the smallest such region is the current one, and none of them is a goal to go to.
+fn holds_agent(r: &RegionInfo, p: [f64; 3]) -> bool {
+    r.contains_xz(p[0], p[2]) && p[1] >= r.lo[1] - 0.5 && p[1] <= r.hi[1] + 0.5
 }
 
 /// What expansion needs besides the frame: the camera and the resolved config.
@@ -441,7 +444,7 @@ fn region_candidates(
         .iter()
         .filter(|(_, &px)| px as f64 >= min_px)
         .filter_map(|(id, _)| v.scene.regions.get(id))
-        .filter(|r| current.is_none_or(|c| c.id != r.id))
+        .filter(|r| !holds_agent(r, v.pose.position))
         .collect();
     let mut out = Tiered::default();
     if visible.is_empty() {
@@ -480,7 +483,10 @@ fn visible_floor_points(v: &FrameView<'_>, semantic: &[u16], depth_mm: &[u16]) -
             let (true, Some(region), Some(z)) = (obj.is_floor, obj.region, cam.depth_m(depth_mm[i])) else { continue };
             let p = cam.back_project(&v.pose, col, row, z);
             let in_region = v.scene.regions.get(&region).is_some_and(|r| r.contains_xz(p[0], p[2]));
-            if let (true, Some(h)) = (in_region, v.navigable(p[0], p[2])) {
+            // The floor seen must be the navigable floor there, not one of another storey
+            // seen through a stairwell above or below it.
+            let on_floor = |h: f64| (p[1] - h).abs() <= v.ctx.cfg.navigable_height_tolerance_m;
+            if let (true, Some(h)) = (in_region, v.navigable(p[0], p[2]).filter(|&h| on_floor(h))) {
                 let range = (p[0] - v.pose.position[0]).hypot(p[2] - v.pose.position[2]);
                 out.entry(region).or_default().push((range, [p[0], h, p[2]]));
             }
@@ -490,7 +496,8 @@ fn visible_floor_points(v: &FrameView<'_>, semantic: &[u16], depth_mm: &[u16]) -
 }
 
 /// The median-range visible navigable floor point of the region, else the navigable point of
-/// its AABB (on a 0.25 m grid) nearest the agent.
+/// its AABB (on a 0.25 m grid, within its height span give or take half a metre) nearest the
+/// agent.
 fn region_goal(v: &FrameView<'_>, r: &RegionInfo, seen: &[(f64, [f64; 3])]) -> Option<[f64; 3]> {
     if !seen.is_empty() {
         let mut sorted = seen.to_vec();
@@ -504,7 +511,8 @@ fn region_goal(v: &FrameView<'_>, r: &RegionInfo, seen: &[(f64, [f64; 3])]) -> O
     for i in 0..=nx.min(400) {
         for j in 0..=nz.min(400) {
             let (x, z) = (r.lo[0] + i as f64 * STEP, r.lo[2] + j as f64 * STEP);
-            if let Some(h) = v.navigable(x, z) {
+            // Inside the AABB in height too: a region of another storey has no goal here.
+            if let Some(h) = v.navigable(x, z).filter(|&h| h >= r.lo[1] - 0.5 && h <= r.hi[1] + 0.5) {
                 let d = (x - a[0]).hypot(z - a[2]);
                 if best.is_none_or(|b| d < b.0) {
                     best = Some((d, [x, h, z]));
